@@ -1,0 +1,175 @@
+"""The Design value: what an LMI synthesis (or the LQR baseline) returns, with a JSON round-trip.
+
+K: (16, 4) PDC gains in the public rule numbering; Z: (4, 4) with G_r = K_r Z; Q = Z^-1 (Lyapunov matrix,
+V = x^T Q x); bounds: (4, 2) premise [min, max] the memberships use.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .params import Box, Params
+
+THEOREMS: tuple[str, ...] = ("theorem1", "theorem2", "lqr")
+FORMAT = "ipoc-cosim-design/1"
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Smallest eigenvalue of every LMI re-evaluated in numpy at the returned point, minus its required margin.
+
+    margins: name → value (>= 0 means satisfied); ``ok`` iff every margin >= -tol.
+    """
+
+    margins: dict[str, float]
+    tol: float
+
+    @property
+    def min_margin(self) -> float:
+        return min(self.margins.values()) if self.margins else math.inf
+
+    @property
+    def worst(self) -> str:
+        return min(self.margins, key=self.margins.__getitem__) if self.margins else ""
+
+    @property
+    def ok(self) -> bool:
+        return all(v >= -self.tol for v in self.margins.values())
+
+
+@dataclass(frozen=True)
+class Design:
+    """A PDC design for the IPOC (see module docstring for shapes)."""
+
+    theorem: str
+    variant: str
+    params: Params
+    box: Box
+    K: np.ndarray
+    Z: np.ndarray
+    bounds: np.ndarray
+    C: np.ndarray
+    x0: tuple[float, ...]
+    alpha: float | None = None
+    lam: float | None = None
+    mu: float | None = None
+    region: bool = False
+    solver: str = ""
+    status: str = ""
+    times: dict[str, float] = field(default_factory=dict)
+    certificate: Certificate = field(default_factory=lambda: Certificate({}, 0.0))
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.theorem not in THEOREMS:
+            raise ValueError(f"theorem must be one of {', '.join(THEOREMS)}, got {self.theorem!r}")
+        for name, shape in (("K", (16, 4)), ("Z", (4, 4)), ("bounds", (4, 2))):
+            arr = np.array(getattr(self, name), dtype=float)
+            if arr.shape != shape:
+                raise ValueError(f"Design.{name} must have shape {shape}, got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"Design.{name} must be finite")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        C = np.array(self.C, dtype=float)
+        C.setflags(write=False)
+        object.__setattr__(self, "C", C)
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Lyapunov matrix Q = Z^-1 (4, 4), symmetrised."""
+        q = np.linalg.inv(self.Z)
+        return 0.5 * (q + q.T)
+
+    @property
+    def name(self) -> str:
+        return self.options.get("name") or self.theorem
+
+    def summary(self) -> str:
+        """A few lines for humans: feasibility, alpha, certificate margin, gains."""
+        lines = [f"{self.name}: {self.theorem} on the {self.variant} T–S model, g = {self.params.g:g} m/s^2, "
+                 f"solver {self.solver or '-'} ({self.status or '-'})"]
+        extras = [f"{k} = {v:.6g}" for k, v in (("alpha", self.alpha), ("lambda", self.lam), ("mu", self.mu))
+                  if v is not None]
+        if self.region:
+            extras.append("region containment on")
+        if extras:
+            lines.append("  " + ", ".join(extras))
+        if self.options.get("alpha_tol") is not None:
+            lines.append(f"  largest alpha found by bisection to {self.options['alpha_tol']:g}")
+        if self.certificate.margins:
+            lines.append(f"  certificate: min eigenvalue margin {self.certificate.min_margin:.3e} "
+                         f"({self.certificate.worst}) over {len(self.certificate.margins)} LMIs")
+        if self.times:
+            lines.append("  times: " + ", ".join(f"{k} {v:.3f} s" for k, v in self.times.items()))
+        lines.append("  K (rule 1, rule 16): " + np.array2string(self.K[0], precision=4) + ", "
+                     + np.array2string(self.K[15], precision=4))
+        return "\n".join(lines)
+
+    # ---- JSON -------------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "theorem": self.theorem, "variant": self.variant,
+            "params": self.params.as_dict(), "box": self.box.as_dict(),
+            "K": self.K.tolist(), "Z": self.Z.tolist(), "Q": self.Q.tolist(),
+            "bounds": self.bounds.tolist(), "C": self.C.tolist(), "x0": list(self.x0),
+            "alpha": self.alpha, "lambda": self.lam, "mu": self.mu, "region": self.region,
+            "solver": self.solver, "status": self.status, "times": dict(self.times),
+            "certificate": {"margins": dict(self.certificate.margins), "tol": self.certificate.tol,
+                            "min_margin": self.certificate.min_margin if self.certificate.margins else None},
+            "options": dict(self.options),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Design":
+        if d.get("format") != FORMAT:
+            raise ValueError(f"not an ipoc-cosim design (format must be {FORMAT!r}, got {d.get('format')!r})")
+        cert = d.get("certificate") or {}
+        return cls(
+            theorem=d["theorem"], variant=d["variant"], params=Params(**d["params"]), box=Box(**d["box"]),
+            K=np.array(d["K"]), Z=np.array(d["Z"]), bounds=np.array(d["bounds"]), C=np.array(d["C"]),
+            x0=tuple(d["x0"]), alpha=d.get("alpha"), lam=d.get("lambda"), mu=d.get("mu"),
+            region=bool(d.get("region", False)), solver=d.get("solver", ""), status=d.get("status", ""),
+            times=dict(d.get("times", {})),
+            certificate=Certificate(dict(cert.get("margins", {})), float(cert.get("tol", 0.0))),
+            options=dict(d.get("options", {})),
+        )
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1)
+
+    @classmethod
+    def from_json(cls, text: str) -> "Design":
+        return cls.from_dict(json.loads(text))
+
+    def save(self, path: "str | os.PathLike[str]") -> Path:
+        """Write the design as JSON atomically (temp file + rename)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(self.to_json())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: "str | os.PathLike[str]") -> "Design":
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"design file not found: {path}")
+        try:
+            return cls.from_json(path.read_text())
+        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path} is not a valid design JSON file: {exc}") from None
