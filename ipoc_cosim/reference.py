@@ -1,0 +1,103 @@
+"""Closed-loop references (scipy): the plant eq. (4) under the PDC law eq. (10).
+
+* ``continuous``: u = pdc(x(t)) at every instant, ``solve_ivp`` (DOP853) at tight tolerances.
+* ``sampled``: u held over each communication step h, as a co-simulation does, with
+  Gauss–Seidel semantics (u_k = pdc(x_k)) or Jacobi semantics (u_k = pdc(x_{max(k-1, 0)})),
+  each step integrated by fixed-step RK4 (sub-steps <= h_max, as the plant FMU does) or ``solve_ivp``.
+
+The plant parameters may differ from the design's (model mismatch); the law always uses the design's
+m0, m1 and premise bounds.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .design import Design
+from .params import Params
+from .pdc import pdc, pdc_scalar
+from .plant import rhs, rk4_step_scalar, substeps
+
+SEMANTICS: tuple[str, ...] = ("gauss-seidel", "jacobi")
+INTEGRATORS: tuple[str, ...] = ("rk4", "solve_ivp")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """t (N,) s; x (N, 4) states; u (N,) N — for sampled runs u[k] is the force applied over [t_k, t_k+1]."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+
+
+def _steps(t_end: float, h: float) -> int:
+    if not (h > 0):
+        raise ValueError(f"step h must be > 0 s, got {h!r}")
+    if not (t_end > 0):
+        raise ValueError(f"t_end must be > 0 s, got {t_end!r}")
+    n = round(t_end / h)
+    if abs(n * h - t_end) > 1e-9 * max(1.0, t_end):
+        raise ValueError(f"step h = {h:g} s does not divide the horizon t_end = {t_end:g} s")
+    return n
+
+
+def law(design: Design):
+    """Vectorised u(x) of the design: x (..., 4) → (...)."""
+    K, bounds, m0, m1 = design.K, design.bounds, design.params.m0, design.params.m1
+    return lambda x: pdc(K, bounds, m0, m1, x)
+
+
+def continuous(plant: Params, design: Design, x0, t_end: float, dt_out: float = 1e-3,
+               rtol: float = 1e-10, atol: float = 1e-12) -> Trajectory:
+    """Continuous-time PDC closed loop, output every dt_out (s)."""
+    n = _steps(t_end, dt_out)
+    u_of = law(design)
+    t_eval = np.linspace(0.0, t_end, n + 1)
+
+    def f(_t, x):
+        return rhs(plant, x, u_of(x))
+
+    sol = solve_ivp(f, (0.0, t_end), np.asarray(x0, dtype=float), method="DOP853", t_eval=t_eval,
+                    rtol=rtol, atol=atol)
+    if not sol.success:
+        raise RuntimeError(f"continuous reference failed: {sol.message}")
+    x = sol.y.T
+    return Trajectory(sol.t, x, u_of(x))
+
+
+def sampled(plant: Params, design: Design, x0, t_end: float, h: float = 1e-3, semantics: str = "gauss-seidel",
+            integrator: str = "rk4", h_max: float = 1e-3, rtol: float = 1e-11, atol: float = 1e-13) -> Trajectory:
+    """Sampled-data closed loop with u held over each step h (s); see the module docstring for semantics."""
+    if semantics not in SEMANTICS:
+        raise ValueError(f"semantics must be one of {', '.join(SEMANTICS)}, got {semantics!r}")
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    n = _steps(t_end, h)
+    K = design.K.tolist()
+    bounds = design.bounds.tolist()
+    dm0, dm1 = design.params.m0, design.params.m1
+    m0, m1, l, g = plant.m0, plant.m1, plant.l, plant.g
+    nsub = substeps(h, h_max)
+    x = np.empty((n + 1, 4))
+    u = np.empty(n + 1)
+    x[0] = np.asarray(x0, dtype=float)
+    state = tuple(float(v) for v in x[0])
+    prev = state
+    for k in range(n + 1):
+        src = state if (semantics == "gauss-seidel" or k == 0) else prev
+        u[k] = pdc_scalar(K, bounds, dm0, dm1, *src)[0]
+        if k == n:
+            break
+        if integrator == "rk4":
+            nxt = rk4_step_scalar(m0, m1, l, g, state, u[k], h, nsub)
+        else:
+            uk = u[k]
+            sol = solve_ivp(lambda _t, y: rhs(plant, y, uk), (0.0, h), state, method="DOP853",
+                            rtol=rtol, atol=atol)
+            nxt = tuple(float(v) for v in sol.y[:, -1])
+        prev, state = state, nxt
+        x[k + 1] = state
+    return Trajectory(np.arange(n + 1) * h, x, u)
