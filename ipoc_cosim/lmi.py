@@ -269,7 +269,7 @@ class LmiProblem:
         self.lam2.value = float(opts.lam) ** 2 if opts.lam is not None else 1.0
         self.mu2.value = float(opts.mu) ** 2 if opts.mu is not None else 1.0
         t0 = time.perf_counter()
-        kwargs = {"max_iter": 20000, "eps": 1e-9} if self.solver == "SCS" else {}
+        kwargs = {"max_iters": 50000, "eps_abs": 1e-9, "eps_rel": 1e-9} if self.solver == "SCS" else {}
         try:
             self.problem.solve(solver=self.solver, **kwargs)
         except cp.error.SolverError as exc:

@@ -1,0 +1,37 @@
+import json
+
+import numpy as np
+import pytest
+
+from ipoc_cosim.design import Design
+
+
+def test_json_round_trip_is_exact(designs, tmp_path):
+    for d in designs.values():
+        p = d.save(tmp_path / f"{d.theorem}.json")
+        e = Design.load(p)
+        assert np.array_equal(e.K, d.K) and np.array_equal(e.Z, d.Z) and np.array_equal(e.bounds, d.bounds)
+        assert (e.theorem, e.variant, e.params, e.box, e.alpha, e.lam, e.mu) == \
+               (d.theorem, d.variant, d.params, d.box, d.alpha, d.lam, d.mu)
+        assert e.certificate.margins == d.certificate.margins
+        assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(ValueError, match="not found"):
+        Design.load(tmp_path / "missing.json")
+    (tmp_path / "x.json").write_text(json.dumps({"format": "other"}))
+    with pytest.raises(ValueError, match="format"):
+        Design.load(tmp_path / "x.json")
+
+
+def test_shape_checked(designs):
+    d = designs["lqr"].to_dict()
+    d["K"] = d["K"][:3]
+    with pytest.raises(ValueError, match="K must have shape"):
+        Design.from_dict(d)
+
+
+def test_summary_mentions_key_numbers(designs):
+    s = designs["theorem2"].summary()
+    assert "alpha = 0.9" in s and "certificate" in s
