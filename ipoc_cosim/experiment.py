@@ -1,0 +1,143 @@
+"""The main job: design Theorem 1, Theorem 2 and the LQR baseline for the paper's case, build the FMUs,
+co-simulate each controller FMU with the plant FMU, compare with the sampled-data reference, and write
+CSV logs, ``summary.json`` and figures 2–6.
+
+This is the one place that wires pendulum FMUs together (the master itself knows only FMI).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from . import reference
+from .cosim import Connection, Instance, System, simulate
+from .design import Design
+from .fmu_build import build_all
+from .metrics import metrics
+from .paper import REPORTED, paper_designs
+from .params import PAPER, STATE_NAMES, Params
+from .plots import plot_runs
+
+PLANT, CONTROLLER = "plant", "controller"
+ALGORITHM_SEMANTICS = {"gauss-seidel": "gauss-seidel", "jacobi": "jacobi"}
+
+
+def closed_loop_system(plant_fmu: "str | Path | bytes", controller_fmu: "str | Path | bytes",
+                       plant_parameters: Mapping[str, float] | None = None,
+                       controller_parameters: Mapping[str, float] | None = None) -> System:
+    """Plant FMU outputs x_d, dx_d, phi, dphi → controller inputs; controller u → plant u."""
+    conns = tuple(Connection.parse(f"{PLANT}.{n} -> {CONTROLLER}.{n}") for n in STATE_NAMES)
+    conns += (Connection.parse(f"{CONTROLLER}.u -> {PLANT}.u"),)
+    return System(instances=(Instance(name=PLANT, fmu=plant_fmu, parameters=dict(plant_parameters or {})),
+                             Instance(name=CONTROLLER, fmu=controller_fmu,
+                                      parameters=dict(controller_parameters or {}))),
+                  connections=conns)
+
+
+def x0_parameters(x0) -> dict[str, float]:
+    """Initial state (4,) → the plant FMU's start parameters."""
+    return {f"{n}0": float(v) for n, v in zip(STATE_NAMES, x0)}
+
+
+def trajectory_columns(data: np.ndarray) -> dict[str, np.ndarray]:
+    """A master log (structured array) → time, x_d, dx_d, phi, dphi, u (+ V, in_box) columns."""
+    cols = {"time": np.asarray(data["time"])}
+    for n in STATE_NAMES:
+        cols[n] = np.asarray(data[f"{PLANT}.{n}"])
+    for n in ("u", "V", "in_box"):
+        key = f"{CONTROLLER}.{n}"
+        if key in data.dtype.names:
+            cols[n] = np.asarray(data[key])
+    return cols
+
+
+def compare(cols: Mapping[str, np.ndarray], ref: reference.Trajectory) -> dict[str, float]:
+    """Largest |FMU − reference| per state and for u, over the common time grid."""
+    if len(cols["time"]) != len(ref.t) or np.max(np.abs(cols["time"] - ref.t)) > 1e-9:
+        raise ValueError("the co-simulation and reference time grids differ")
+    dev = {n: float(np.max(np.abs(cols[n] - ref.x[:, i]))) for i, n in enumerate(STATE_NAMES)}
+    dev["u"] = float(np.max(np.abs(cols["u"] - ref.u)))
+    dev["states"] = max(dev[n] for n in STATE_NAMES)
+    return dev
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _finite(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_time: float = 20.0,
+              step: float = 1e-3, algorithm: str = "gauss-seidel", params: Params | None = None,
+              designs: Mapping[str, Design] | None = None, progress: bool | None = None) -> dict[str, Any]:
+    """Run the paper's experiment end to end; returns the summary written to ``out_dir/summary.json``."""
+    if algorithm not in ALGORITHM_SEMANTICS:
+        raise ValueError(f"algorithm must be one of {', '.join(ALGORITHM_SEMANTICS)}, got {algorithm!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    designs = dict(designs) if designs is not None else paper_designs(variant, params=params)
+    t_design = time.perf_counter() - t0
+    fmus = build_all(out / "fmu", designs)
+    t_build = time.perf_counter() - t0 - t_design
+    plant_params = params or PAPER.params
+    runs: dict[str, dict[str, np.ndarray]] = {}
+    summary: dict[str, Any] = {"variant": variant, "g": plant_params.g, "stop_time": stop_time, "step": step,
+                               "algorithm": algorithm, "x0": list(PAPER.x0), "designs": {}}
+    for name, design in designs.items():
+        system = closed_loop_system(fmus["plant"], fmus[name], x0_parameters(PAPER.x0))
+        result = simulate(system, stop_time=stop_time, step=step, algorithm=algorithm,
+                          log_inputs=(f"{PLANT}.u",), csv=out / f"{name}.csv", progress=progress)
+        cols = trajectory_columns(result.data)
+        runs[name] = cols
+        ref = reference.sampled(plant_params, design, PAPER.x0, stop_time, step,
+                                semantics=ALGORITHM_SEMANTICS[algorithm])
+        m = metrics(cols["time"], np.column_stack([cols[n] for n in STATE_NAMES]), cols["u"])
+        summary["designs"][name] = {
+            "theorem": design.theorem, "alpha": design.alpha, "lambda": design.lam,
+            "certificate_min_margin": design.certificate.min_margin,
+            "metrics": {k: (_finite(v) if isinstance(v, float) else v) for k, v in m.as_dict().items()},
+            "paper_reported": REPORTED.get(name),
+            "max_deviation_from_reference": compare(cols, ref),
+            "left_box": bool(np.any(cols.get("in_box", np.ones(1)) < 0.5)),
+            "csv": f"{name}.csv", "fmu": str(Path(fmus[name]).relative_to(out)),
+            "cosim_wall_time": result.wall_time, "macro_steps": result.steps,
+        }
+    figures = plot_runs(runs, out, title_suffix=f" ({variant} T–S model, g = {plant_params.g:g} m/s²)")
+    summary["figures"] = [p.name for p in figures]
+    summary["times"] = {"design": t_design, "build": t_build, "total": time.perf_counter() - t0}
+    _atomic_write(out / "summary.json", json.dumps(summary, indent=1))
+    return summary
+
+
+def format_table(summary: Mapping[str, Any]) -> str:
+    """The run's key numbers beside the paper's (markdown table)."""
+    def f(v, unit=""):
+        return "—" if v is None else f"{v:.3g}{unit}"
+
+    lines = ["| design | peak abs x_d | paper | x_d settles | paper | phi settles | paper | peak abs u | "
+             "max dev. from reference |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, d in summary["designs"].items():
+        m, rep = d["metrics"], d["paper_reported"] or {}
+        lines.append(f"| {name} | {f(m['peak_xd'], ' m')} | {f(rep.get('peak_xd'), ' m')} | "
+                     f"{f(m['settle_xd'], ' s')} | {f(rep.get('settle_xd'), ' s')} | {f(m['settle_phi'], ' s')} | "
+                     f"{f(rep.get('settle_phi'), ' s')} | {f(m['peak_u'], ' N')} | "
+                     f"{d['max_deviation_from_reference']['states']:.1e} |")
+    return "\n".join(lines)

@@ -1,0 +1,69 @@
+"""The paper's figures 2–6 from logged runs: cart position, cart velocity, angle, angular velocity, force.
+
+Runs are given as name → columns (a mapping with "time" and the signal names x_d, dx_d, phi, dphi, u).
+Theorem 1 is blue, Theorem 2 red, the LQR baseline grey (as in the paper, plus the baseline).
+"""
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+FIGURES: tuple[tuple[str, str, str, str], ...] = (
+    ("fig2_cart_position.png", "x_d", "cart position x_d (m)", "Fig. 2: cart position"),
+    ("fig3_cart_velocity.png", "dx_d", "cart velocity dx_d/dt (m/s)", "Fig. 3: cart velocity"),
+    ("fig4_pendulum_angle.png", "phi", "pendulum angle phi (rad)", "Fig. 4: pendulum angle"),
+    ("fig5_angular_velocity.png", "dphi", "angular velocity dphi/dt (rad/s)", "Fig. 5: pendulum angular velocity"),
+    ("fig6_control_signal.png", "u", "control force u (N)", "Fig. 6: control signal"),
+)
+COLOURS = {"theorem1": "tab:blue", "theorem2": "tab:red", "lqr": "0.55"}
+LABELS = {"theorem1": "Theorem 1", "theorem2": "Theorem 2", "lqr": "LQR baseline"}
+
+
+def read_csv_columns(path: "str | Path") -> dict[str, np.ndarray]:
+    """A CSV in the FMI cross-check format → column name → array; names shortened to the variable part."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"CSV file not found: {path}")
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or not rows[0] or rows[0][0] != "time":
+        raise ValueError(f"{path} is not a result CSV (the first column must be 'time')")
+    data = np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
+    cols: dict[str, np.ndarray] = {}
+    for i, name in enumerate(rows[0]):
+        cols[name] = data[:, i]
+        cols.setdefault(name.rsplit(".", 1)[-1], data[:, i])
+    return cols
+
+
+def plot_runs(runs: Mapping[str, Mapping[str, np.ndarray]], out_dir: "str | Path",
+              title_suffix: str = "") -> list[Path]:
+    """Write figures 2–6 (PNG) into out_dir; returns their paths."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fname, key, ylabel, title in FIGURES:
+        fig, ax = plt.subplots(figsize=(7.0, 3.6), dpi=110)
+        for name, cols in runs.items():
+            if key not in cols:
+                continue
+            ax.plot(cols["time"], cols[key], color=COLOURS.get(name), lw=1.3 if name != "lqr" else 1.0,
+                    label=LABELS.get(name, name), zorder=3 if name != "lqr" else 2)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title + title_suffix)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        fig.tight_layout()
+        p = out / fname
+        fig.savefig(p)
+        plt.close(fig)
+        paths.append(p)
+    return paths
