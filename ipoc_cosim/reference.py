@@ -91,13 +91,19 @@ def sampled(plant: Params, design: Design, x0, t_end: float, h: float = 1e-3, se
         u[k] = pdc_scalar(K, bounds, dm0, dm1, *src)[0]
         if k == n:
             break
-        if integrator == "rk4":
-            nxt = rk4_step_scalar(m0, m1, l, g, state, u[k], h, nsub)
-        else:
-            uk = u[k]
-            sol = solve_ivp(lambda _t, y: rhs(plant, y, uk), (0.0, h), state, method="DOP853",
-                            rtol=rtol, atol=atol)
-            nxt = tuple(float(v) for v in sol.y[:, -1])
+        try:
+            if integrator == "rk4":
+                nxt = rk4_step_scalar(m0, m1, l, g, state, u[k], h, nsub)
+            else:
+                uk = u[k]
+                sol = solve_ivp(lambda _t, y: rhs(plant, y, uk), (0.0, h), state, method="DOP853",
+                                rtol=rtol, atol=atol)
+                nxt = tuple(float(v) for v in sol.y[:, -1])
+        except (ValueError, OverflowError):       # math.sin(inf) and friends: the run diverged
+            nxt = (np.nan,) * 4
+        if not all(np.isfinite(nxt)):
+            x[k + 1:], u[k + 1:] = np.nan, np.nan
+            break
         prev, state = state, nxt
         x[k + 1] = state
     return Trajectory(np.arange(n + 1) * h, x, u)
