@@ -88,14 +88,14 @@ def sampled(plant: Params, design: Design, x0, t_end: float, h: float = 1e-3, se
     prev = state
     for k in range(n + 1):
         src = state if (semantics == "gauss-seidel" or k == 0) else prev
-        u[k] = pdc_scalar(K, bounds, dm0, dm1, *src)[0]
+        uk = pdc_scalar(K, bounds, dm0, dm1, *src)[0]
+        u[k] = uk
         if k == n:
             break
         try:
             if integrator == "rk4":
-                nxt = rk4_step_scalar(m0, m1, l, g, state, u[k], h, nsub)
+                nxt = rk4_step_scalar(m0, m1, l, g, state, uk, h, nsub)
             else:
-                uk = u[k]
                 sol = solve_ivp(lambda _t, y: rhs(plant, y, uk), (0.0, h), state, method="DOP853",
                                 rtol=rtol, atol=atol)
                 nxt = tuple(float(v) for v in sol.y[:, -1])
