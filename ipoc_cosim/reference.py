@@ -76,6 +76,7 @@ def sampled(plant: Params, design: Design, x0, t_end: float, h: float = 1e-3, se
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
     n = _steps(t_end, h)
+    h = float(h)
     K = design.K.tolist()
     bounds = design.bounds.tolist()
     dm0, dm1 = design.params.m0, design.params.m1

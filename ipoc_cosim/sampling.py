@@ -54,7 +54,7 @@ def largest_stable_step(plant: Params, design: Design, semantics: str = "gauss-s
     grid = np.geomspace(lo, h_hi, 200)
     for a, b in zip(grid[:-1], grid[1:]):
         if spectral_radius(plant, design, b, semantics) >= 1.0:
-            lo, hi = a, b
+            lo, hi = float(a), float(b)
             break
     else:
         return h_hi
