@@ -1,9 +1,9 @@
 """LMI synthesis: feasibility, certificates, the Lyapunov conditions in the Q domain, max-alpha vs an
 independent straightforward cvxpy formulation."""
-import cvxpy as cp
 import numpy as np
 import pytest
 
+from bench.lmi_peers import straightforward_max_alpha
 from ipoc_cosim import lmi
 from ipoc_cosim.params import PAPER, Params
 from ipoc_cosim.ts_model import TSModel
@@ -44,44 +44,11 @@ def test_g_03_alpha_09_is_infeasible():
         lmi.theorem2(TSModel(params=Params(g=0.3)), alpha=0.9, lam=7.0, x0=PAPER.x0)
 
 
-def straightforward_max_alpha(model, lam, x0, tol=2e-3):
-    """Independent formulation: cvxpy matrices, one constraint per LMI, bisection on a Parameter."""
-    Z = cp.Variable((4, 4), symmetric=True)
-    G = [cp.Variable((1, 4)) for _ in range(16)]
-    a = cp.Parameter(nonneg=True)
-    A, B, eps = model.A, model.B, 1e-6
-    I4 = np.eye(4)
-    cons = [Z >> eps * I4]
-    for i in range(16):
-        M = -A[i] @ Z - Z @ A[i].T + B[i] @ G[i] + G[i].T @ B[i].T - 2 * a * Z
-        cons.append(0.5 * (M + M.T) >> eps * I4)
-        for j in range(i + 1, 16):
-            M = (-A[i] @ Z - Z @ A[i].T - A[j] @ Z - Z @ A[j].T + B[i] @ G[j] + G[j].T @ B[i].T
-                 + B[j] @ G[i] + G[i].T @ B[j].T - 4 * a * Z)
-            cons.append(0.5 * (M + M.T) >> eps * I4)
-    x = np.array(x0)[:, None]
-    M = cp.bmat([[np.ones((1, 1)), x.T], [x, Z]])
-    cons.append(0.5 * (M + M.T) >> eps * np.eye(5))
-    C = model.C[0]
-    M = cp.bmat([[Z, Z @ C.T], [C @ Z, lam**2 * np.eye(2)]])
-    cons.append(0.5 * (M + M.T) >> eps * np.eye(6))
-    prob = cp.Problem(cp.Minimize(0), cons)
-    lo, hi = 0.0, 4.0
-    while hi - lo > tol:
-        a.value = 0.5 * (lo + hi)
-        prob.solve(solver="CLARABEL")
-        if prob.status == cp.OPTIMAL:
-            lo = a.value
-        else:
-            hi = a.value
-    return lo
-
-
 def test_max_alpha_matches_independent_bisection(model):
     d = lmi.max_alpha(model, lam=7.0, x0=PAPER.x0, tol=1e-3)
     assert d.options["alpha_tol"] <= 1e-3 and d.certificate.ok
     assert d.alpha == pytest.approx(1.13, abs=0.02)
-    assert abs(d.alpha - straightforward_max_alpha(model, 7.0, PAPER.x0)) < 1e-2
+    assert abs(d.alpha - straightforward_max_alpha(model, 7.0, PAPER.x0, tol=2e-3)) < 1e-2
 
 
 def test_max_alpha_without_output_constraint_and_with_region(model):

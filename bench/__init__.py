@@ -1,0 +1,1 @@
+"""Benchmarks: speed measured as ratios against peers within one run (never asserted by tests)."""
