@@ -1,0 +1,46 @@
+"""Exceptions raised by the co-simulation master."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # pragma: no cover - import for type hints only
+    from .recorder import CosimResult
+
+
+class SystemError_(ValueError):
+    """An invalid system description, FMU, or simulation argument (one-line message)."""
+
+
+class CosimError(RuntimeError):
+    """A co-simulation that started but stopped early.
+
+    Attributes:
+        instance: name of the failing instance, or None (e.g. interrupted by the user).
+        time: communication point [s] at which the failure happened.
+        status: what failed, e.g. "fmi2DoStep returned fmi2Discard".
+        fmu_log: the failing instance's last log messages (oldest first).
+        result: the partial CosimResult (status "stopped"), or None if no run was started.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        instance: str | None,
+        time: float,
+        status: str,
+        fmu_log: Sequence[str] = (),
+        result: CosimResult | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.instance = instance
+        self.time = time
+        self.status = status
+        self.fmu_log = list(fmu_log)
+        self.result = result
+
+
+class CosimInterrupted(CosimError, KeyboardInterrupt):
+    """The run was interrupted (Ctrl-C); also catchable as KeyboardInterrupt."""

@@ -1,0 +1,419 @@
+"""FMI 2.0 co-simulation FMUs on fmpy: loading, model interface, one running instance.
+
+The hot-path functions (get/set/doStep) are the raw ctypes symbols of the FMU's
+shared library without argtypes; callers pass ready-made ctypes objects and check
+the returned fmi2Status integer themselves. Log messages from every instance go
+through one fmpy logger proxy and are kept per instance (last ``LOG_KEEP``).
+"""
+
+from __future__ import annotations
+
+import collections
+import io
+import itertools
+import os
+import shutil
+import tempfile
+import zipfile
+from collections.abc import Callable
+from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import fmpy
+from fmpy.fmi1 import printLogMessage
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.model_description import (
+    ModelDescription,
+    ValidationError,
+    read_model_description,
+)
+
+from .errors import SystemError_
+
+LOG_KEEP = 50
+STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+_LEVELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+
+# value kinds: R = fmi2Real, I = fmi2Integer (Integer, Enumeration), B = fmi2Boolean, S = fmi2String
+KIND_OF_TYPE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}
+KIND_NAMES = {"R": "Real", "I": "Integer", "B": "Boolean", "S": "String"}
+_GETTERS = {"R": "fmi2GetReal", "I": "fmi2GetInteger", "B": "fmi2GetBoolean", "S": "fmi2GetString"}
+_SETTERS = {"R": "fmi2SetReal", "I": "fmi2SetInteger", "B": "fmi2SetBoolean", "S": "fmi2SetString"}
+
+
+def status_name(status: int) -> str:
+    """Human name of an fmi2Status value."""
+    return STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else f"status {status}"
+
+
+# ----------------------------------------------------------------------------------
+# logging: one proxied C callback for all instances, dispatched on componentEnvironment
+
+_LOGS: dict[int, collections.deque[str]] = {}
+_ENV_IDS = itertools.count(1)
+
+
+def _dispatch_log(env: int | None, instance: bytes | None, status: int, category: bytes | None,
+                  message: bytes | None) -> None:
+    """fmi2CallbackLogger: keep the message for its instance (unknown ones are printed as fmpy does)."""
+    log = _LOGS.get(env) if env is not None else None
+    if log is None:
+        printLogMessage(env, instance, status, category, message or b"")
+        return
+    level = _LEVELS[status] if 0 <= status < len(_LEVELS) else str(status)
+    cat = (category or b"").decode("utf-8", "replace")
+    text = (message or b"").decode("utf-8", "replace")
+    log.append(f"[{level}] {cat + ': ' if cat else ''}{text}")
+
+
+_LOGGER_FUNC = fmi2CallbackLoggerTYPE(_dispatch_log)
+_ALLOC_FUNC = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+_FREE_FUNC = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+
+
+def _install_logger_proxy() -> None:
+    """Make the (process-global) fmpy logger proxy forward to ``_dispatch_log``."""
+    from fmpy.logging import addLoggerProxy
+
+    probe = fmi2CallbackFunctions()
+    probe.logger = _LOGGER_FUNC
+    addLoggerProxy(byref(probe))
+
+
+def _make_callbacks(env_id: int) -> fmi2CallbackFunctions:
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _LOGGER_FUNC
+    callbacks.allocateMemory = _ALLOC_FUNC
+    callbacks.freeMemory = _FREE_FUNC
+    callbacks.componentEnvironment = env_id
+    from fmpy.logging import addLoggerProxy
+
+    addLoggerProxy(byref(callbacks))
+    return callbacks
+
+
+# ----------------------------------------------------------------------------------
+# model interface
+
+
+@dataclass(frozen=True)
+class Variable:
+    """A scalar variable of an FMU: name, value reference, kind (R/I/B/S), causality."""
+
+    name: str
+    vr: int
+    kind: str
+    causality: str
+    variability: str
+    initial: str | None
+
+    @property
+    def type_name(self) -> str:
+        return KIND_NAMES[self.kind]
+
+
+@dataclass
+class ModelInterface:
+    """What the master needs from a modelDescription.
+
+    Attributes:
+        variables: by name; outputs, inputs: names in modelDescription order.
+        dependencies: per output, the set of input names it depends on directly
+            (FMI 2.0: no ``dependencies`` attribute means all inputs).
+    """
+
+    model_name: str
+    model_identifier: str
+    guid: str
+    generation_tool: str
+    variables: dict[str, Variable]
+    outputs: list[str]
+    inputs: list[str]
+    dependencies: dict[str, frozenset[str]] = field(default_factory=dict)
+
+    @classmethod
+    def from_model_description(cls, md: ModelDescription) -> ModelInterface:
+        variables: dict[str, Variable] = {}
+        for var in md.modelVariables:
+            kind = KIND_OF_TYPE.get(var.type)
+            if kind is None:
+                continue
+            variables[var.name] = Variable(
+                var.name, int(var.valueReference), kind, var.causality or "local",
+                var.variability or "continuous", var.initial,
+            )
+        outputs = [v.name for v in variables.values() if v.causality == "output"]
+        inputs = [v.name for v in variables.values() if v.causality == "input"]
+        all_inputs = frozenset(inputs)
+        declared = {u.variable.name: u for u in md.outputs if u.variable is not None}
+        deps: dict[str, frozenset[str]] = {}
+        for name in outputs:
+            unknown = declared.get(name)
+            if unknown is None or unknown.dependencies is None:
+                deps[name] = all_inputs
+            else:
+                deps[name] = frozenset(d.name for d in unknown.dependencies if d.name in all_inputs)
+        return cls(
+            model_name=md.modelName or "",
+            model_identifier=md.coSimulation.modelIdentifier,
+            guid=md.guid,
+            generation_tool=md.generationTool or "",
+            variables=variables,
+            outputs=outputs,
+            inputs=inputs,
+            dependencies=deps,
+        )
+
+    def describe(self, names: list[str], limit: int = 12) -> str:
+        """Comma-separated list of ``names`` (shortened after ``limit``)."""
+        if not names:
+            return "none"
+        shown = ", ".join(names[:limit])
+        return shown + (f", ... ({len(names)} in total)" if len(names) > limit else "")
+
+
+# ----------------------------------------------------------------------------------
+# FMU files
+
+
+@dataclass
+class FmuArchive:
+    """An FMU extracted once into a private temporary folder."""
+
+    label: str
+    unzipdir: Path
+    model_description: ModelDescription
+    interface: ModelInterface
+
+    def remove(self) -> None:
+        """Delete the extracted folder."""
+        shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+def open_fmu(source: Path | bytes, label: str) -> FmuArchive:
+    """Validate and extract an FMI 2.0 co-simulation FMU (path or bytes).
+
+    Raises SystemError_ (a ValueError) for a missing file, a non-FMU, a wrong FMI
+    version, no CoSimulation interface, or no binary for this platform.
+    """
+    if isinstance(source, bytes):
+        opener: Any = io.BytesIO(source)
+        where = f"{label} (FMU given as {len(source)} bytes)"
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise SystemError_(f"{label}: FMU file {str(path)!r} does not exist")
+        opener = path
+        where = f"{label} ({str(path)!r})"
+    if not zipfile.is_zipfile(opener):
+        raise SystemError_(f"{where} is not an FMU: not a zip archive")
+    with zipfile.ZipFile(opener) as archive:
+        names = set(archive.namelist())
+        if "modelDescription.xml" not in names:
+            raise SystemError_(f"{where} is not an FMU: no modelDescription.xml in the archive")
+        md = _read_description(opener, where)
+        _check_description(md, names, where)
+        unzipdir = Path(tempfile.mkdtemp(prefix="ipoc_cosim_fmu_"))
+        try:
+            archive.extractall(unzipdir)
+        except BaseException:
+            shutil.rmtree(unzipdir, ignore_errors=True)
+            raise
+    return FmuArchive(label, unzipdir, md, ModelInterface.from_model_description(md))
+
+
+def _read_description(source: Path | io.BytesIO, where: str) -> ModelDescription:
+    if isinstance(source, io.BytesIO):
+        source.seek(0)
+    try:
+        return read_model_description(source)
+    except ValidationError as exc:
+        problems = "; ".join(exc.problems[:3])
+        raise SystemError_(f"{where}: invalid modelDescription.xml: {problems}") from None
+    except Exception as exc:  # noqa: BLE001 - any parse failure means an unusable FMU
+        raise SystemError_(f"{where}: unreadable modelDescription.xml: {exc}") from None
+
+
+def _check_description(md: ModelDescription, names: set[str], where: str) -> None:
+    if md.fmiVersion != "2.0":
+        raise SystemError_(f"{where}: FMI version {md.fmiVersion} is not supported; only FMI 2.0")
+    if md.coSimulation is None:
+        raise SystemError_(f"{where}: the FMU has no CoSimulation interface (Model Exchange only)")
+    binary = f"binaries/{fmpy.platform}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
+    if binary not in names:
+        platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
+        raise SystemError_(
+            f"{where}: no binary for this platform ({fmpy.platform}); binaries for: {', '.join(platforms) or 'none'}"
+        )
+
+
+# ----------------------------------------------------------------------------------
+# running instance
+
+
+class FmiCallFailed(Exception):
+    """Internal: an FMI call returned a status worse than fmi2Warning."""
+
+    def __init__(self, slave: Slave, function: str, status: int) -> None:
+        super().__init__(f"{slave.name}: {function} returned {status_name(status)}")
+        self.slave = slave
+        self.function = function
+        self.status = status
+
+
+class Slave:
+    """One instantiated FMU (an fmpy FMU2Slave) with raw ctypes entry points.
+
+    Attributes:
+        component: the fmi2Component as c_void_p, passed to the raw functions.
+        get, set: raw fmi2Get*/fmi2Set* per kind ("R", "I", "B", "S").
+        do_step: raw fmi2DoStep(component, c_double t, c_double h, int) -> status.
+        log: the instance's last ``LOG_KEEP`` log messages.
+        state: "fresh" (just instantiated), "used", "error" (after fmi2Error: reset
+            next time) or "fatal" (after fmi2Fatal: abandoned and re-instantiated).
+    """
+
+    def __init__(self, name: str, archive: FmuArchive) -> None:
+        self.name = name
+        self.archive = archive
+        self.interface = archive.interface
+        self.env_id = next(_ENV_IDS)
+        self.log: collections.deque[str] = collections.deque(maxlen=LOG_KEEP)
+        _LOGS[self.env_id] = self.log
+        self._callbacks = _make_callbacks(self.env_id)
+        self.fmu: FMU2Slave | None = None
+        self.component = c_void_p()
+        self.get: dict[str, Callable[..., int]] = {}
+        self.set: dict[str, Callable[..., int]] = {}
+        self.do_step: Callable[..., int] = _unset
+        self.state = "fresh"
+        self._abandoned: list[FMU2Slave] = []
+
+    # -- life cycle -----------------------------------------------------------------
+
+    def instantiate(self) -> None:
+        """Load the library and call fmi2Instantiate (logging on, so errors are reported)."""
+        iface = self.interface
+        cwd = os.getcwd()
+        try:
+            fmu = FMU2Slave(
+                guid=iface.guid,
+                unzipDirectory=str(self.archive.unzipdir),
+                modelIdentifier=iface.model_identifier,
+                instanceName=self.name,
+            )
+        finally:
+            os.chdir(cwd)
+        _install_logger_proxy()
+        try:
+            fmu.instantiate(visible=False, callbacks=self._callbacks, loggingOn=True)
+        except Exception:  # noqa: BLE001 - fmpy raises a bare Exception on a NULL component
+            fmu.freeLibrary()
+            raise FmiCallFailed(self, "fmi2Instantiate", 4) from None
+        self.fmu = fmu
+        self.component = c_void_p(fmu.component)
+        dll = fmu.dll
+        self.get = {kind: dll[fn] for kind, fn in _GETTERS.items()}
+        self.set = {kind: dll[fn] for kind, fn in _SETTERS.items()}
+        self.do_step = dll["fmi2DoStep"]
+        self.state = "fresh"
+
+    def _raw(self, function: str) -> Callable[..., int]:
+        assert self.fmu is not None
+        return self.fmu.dll[function]
+
+    def check(self, function: str, status: int) -> None:
+        """Raise FmiCallFailed if ``status`` is worse than fmi2Warning."""
+        if status > 1:
+            self.note_failure(status)
+            raise FmiCallFailed(self, function, status)
+
+    def note_failure(self, status: int) -> None:
+        """Remember that a call returned ``status`` (fmi2Error/fmi2Fatal change the state)."""
+        if status == 3 and self.state != "fatal":
+            self.state = "error"
+        elif status >= 4:
+            self.state = "fatal"
+
+    def prepare(self) -> None:
+        """Bring the instance to the freshly-instantiated state: fmi2Reset, or a new instance."""
+        _install_logger_proxy()
+        if self.fmu is None:
+            self.instantiate()
+        elif self.state == "fatal":
+            self._abandon()
+            self.instantiate()
+        elif self.state != "fresh":
+            self.log.clear()
+            if self._raw("fmi2Reset")(self.component) > 1:
+                self._abandon()
+                self.instantiate()
+        self.state = "used"
+
+    def _abandon(self) -> None:
+        """Drop an instance that may not be called any more (FMI 2.0: no calls after fmi2Fatal)."""
+        if self.fmu is not None:
+            self._abandoned.append(self.fmu)  # keep the library loaded; never call it again
+        self.fmu = None
+        self.component = c_void_p()
+
+    def setup_experiment(self, start_time: float, stop_time: float) -> None:
+        status = self._raw("fmi2SetupExperiment")(
+            self.component, c_int(0), c_double(0.0), c_double(start_time), c_int(1), c_double(stop_time)
+        )
+        self.check("fmi2SetupExperiment", status)
+
+    def enter_initialization_mode(self) -> None:
+        self.check("fmi2EnterInitializationMode", self._raw("fmi2EnterInitializationMode")(self.component))
+
+    def exit_initialization_mode(self) -> None:
+        self.check("fmi2ExitInitializationMode", self._raw("fmi2ExitInitializationMode")(self.component))
+
+    def terminate(self) -> None:
+        """fmi2Terminate at the end of a run, ignoring its status (skipped in error states)."""
+        if self.fmu is not None and self.state == "used":
+            self._raw("fmi2Terminate")(self.component)
+
+    def set_value(self, var: Variable, value: Any) -> None:
+        """Set one variable of any kind (not for the hot loop)."""
+        vr = (c_uint * 1)(var.vr)
+        if var.kind == "R":
+            buffer: Any = (c_double * 1)(value)
+        elif var.kind in ("I", "B"):
+            buffer = (c_int * 1)(int(value))
+        else:
+            buffer = (c_char_p * 1)(str(value).encode("utf-8"))
+        self.check(_SETTERS[var.kind], self.set[var.kind](self.component, vr, c_size_t(1), buffer))
+
+    def close(self) -> None:
+        """fmi2FreeInstance (not after fmi2Fatal), unload the library, forget the log entry."""
+        try:
+            if self.fmu is not None:
+                if self.state == "fatal":
+                    self._abandon()
+                else:
+                    if self.component.value:
+                        self._raw("fmi2FreeInstance")(self.component)
+                    self.fmu.freeLibrary()
+        finally:
+            self.fmu = None
+            self.component = c_void_p()
+            _LOGS.pop(self.env_id, None)
+
+    def last_message(self) -> str:
+        """The latest log message on one line, or a placeholder."""
+        if not self.log:
+            return "no FMU log message"
+        return " | ".join(line.strip() for line in self.log[-1].splitlines() if line.strip())
+
+
+def _unset(*_args: Any) -> int:
+    raise RuntimeError("FMU instance is not instantiated")

@@ -1,0 +1,729 @@
+"""Fixed-step FMI 2.0 co-simulation master (Gauss–Seidel or Jacobi) on fmpy.
+
+Communication points are t_k = start + k*h, k = 0..N. Both algorithms initialise
+with one Gauss–Seidel propagation of all connections inside initialization mode.
+
+* Gauss–Seidel, at each t_k: set inputs and read direct-feedthrough outputs in
+  dependency order (the row logged at t_k holds these values), doStep every
+  instance to t_{k+1}, then read the outputs that do not depend on connected inputs.
+* Jacobi, at each t_k: read all outputs (logged at t_k), set every input from
+  them, doStep every instance.
+
+The hot loop calls the raw fmi2 functions with preallocated ctypes buffers; every
+current value lives in one c_double buffer (slot 0 = time) and one c_int buffer,
+and a logged row is a memmove of both into the Recorder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import hashlib
+import math
+import sys
+import time as _time
+from collections.abc import Callable, Mapping, Sequence
+from ctypes import c_double, c_int, c_size_t, c_uint
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Self
+
+from .errors import CosimError, CosimInterrupted, SystemError_
+from .fmu import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
+from .recorder import CosimResult, PathLike, Recorder, write_csv, write_npz
+from .schedule import Link, Op, Schedule, build_schedule
+from .system import ALGORITHMS, Connection, Instance, System, iter_parameter_items
+
+PROGRESS_EVERY = 1000  # macro steps between progress-bar updates
+_STEP_TOLERANCE = 1e-9  # relative tolerance for "the step divides the horizon"
+
+ParameterOverrides = Mapping[str, Mapping[str, float | int | bool | str]]
+
+
+# ----------------------------------------------------------------------------------
+# argument checks
+
+
+def _check_step(step: float | None) -> float:
+    if step is None:
+        raise SystemError_("no communication step given (argument 'step' or the system file's \"step\")")
+    if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
+        raise SystemError_(f"step must be a finite number > 0 s, got {step!r}")
+    return float(step)
+
+
+def _check_algorithm(algorithm: str) -> str:
+    if algorithm not in ALGORITHMS:
+        raise SystemError_(f"unknown algorithm {algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
+    return algorithm
+
+
+def _check_time(value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SystemError_(f"{what} must be a finite number of seconds, got {value!r}")
+    return float(value)
+
+
+def count_steps(start: float, stop: float, step: float) -> int:
+    """Number of macro steps N with start + N*step == stop (relative tolerance 1e-9)."""
+    if stop <= start:
+        raise SystemError_(f"stop_time ({stop:g} s) must be greater than start_time ({start:g} s)")
+    ratio = (stop - start) / step
+    n = round(ratio)
+    if n < 1 or abs(n - ratio) > _STEP_TOLERANCE * max(1.0, ratio):
+        raise SystemError_(
+            f"step {step:g} s does not divide the horizon [{start:g}, {stop:g}] s "
+            f"({ratio:.6g} steps); choose a step giving a whole number of steps"
+        )
+    return int(n)
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1] in "aeiou" else "a"
+
+
+def _check_log_every(log_every: Any) -> int:
+    if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
+        raise SystemError_(f"log_every must be an integer >= 1, got {log_every!r}")
+    return log_every
+
+
+def _convert_value(var: Variable, value: Any, where: str) -> Any:
+    """Check a start value against the variable's type; return the value to set."""
+    kind = var.kind
+    if kind == "R" and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if kind == "I" and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if kind == "I" and isinstance(value, float) and value.is_integer():
+        return int(value)
+    if kind == "B" and (isinstance(value, bool) or value in (0, 1)):
+        return bool(value)
+    if kind == "S" and isinstance(value, str):
+        return value
+    raise SystemError_(f"{where} is {var.type_name}; cannot set it to {value!r}")
+
+
+# ----------------------------------------------------------------------------------
+# the plan: value buffers, slots and call sequences for one run
+
+Call = tuple[Callable[..., int], tuple, tuple[int, str]]  # (raw function, args, (slave index, name))
+
+
+@dataclass(frozen=True)
+class _Item:
+    """One entry of a call sequence: an FMI read/set over consecutive slots, or a copy.
+
+    For a read/set, ``op`` is the scheduled Op and its values occupy slots
+    ``start .. start+len(op.names)-1`` of buffer ``buf`` ("R" or "I"). For a copy
+    (``op`` None), ``pairs`` are (destination, source) slots in ``buf``.
+    """
+
+    op: Op | None
+    buf: str
+    start: int
+    pairs: tuple[tuple[int, int], ...] = ()
+
+
+@dataclass
+class _Plan:
+    """Buffers, logged columns and abstract call sequences of one run.
+
+    Sequences: ``init`` (inside initialization mode), ``reads`` (all outputs, after
+    exiting it), ``once`` (unconnected logged inputs), ``pre`` (at each t_k before
+    logging), ``post`` (after the doSteps).
+    """
+
+    real: ctypes.Array
+    ints: ctypes.Array
+    tcur: c_double
+    columns: list[tuple[str, str, int]]
+    init: list[_Item]
+    reads: list[_Item]
+    once: list[_Item]
+    pre: list[_Item]
+    post: list[_Item]
+
+
+@dataclass
+class _Calls:
+    """Concrete call tuples bound to the current fmi2Components."""
+
+    init: list[Call]
+    reads: list[Call]
+    once: list[Call]
+    pre: list[Call]
+    steps: list[Call]
+    post: list[Call]
+
+
+class _Layout:
+    """Slot allocation in the real (c_double) and int (c_int) value buffers."""
+
+    def __init__(self) -> None:
+        self.size = {"R": 1, "I": 0}  # real slot 0 holds the time
+        self.out: dict[tuple[int, str], tuple[str, int]] = {}
+        self.inp: dict[tuple[int, str], tuple[str, int]] = {}
+
+    @staticmethod
+    def buffer_of(kind: str) -> str:
+        return "R" if kind == "R" else "I"
+
+    def take(self, kind: str, count: int) -> int:
+        buf = self.buffer_of(kind)
+        start = self.size[buf]
+        self.size[buf] += count
+        return start
+
+
+class _Stop(Exception):
+    """Internal: a call in the loop returned a status worse than fmi2Warning."""
+
+    def __init__(self, who: tuple[int, str], status: int, phase: str) -> None:
+        super().__init__(who, status, phase)
+        self.who = who
+        self.status = status
+        self.phase = phase
+
+
+def _copier(buffer: ctypes.Array, pairs: tuple[tuple[int, int], ...]) -> Callable[[], int]:
+    """A call that copies source slots into dedicated input slots (status 0)."""
+
+    def copy() -> int:
+        for dst, src in pairs:
+            buffer[dst] = buffer[src]
+        return 0
+
+    return copy
+
+
+_FMI_TYPE = {"R": "Real", "I": "Integer", "B": "Boolean"}
+
+
+# ----------------------------------------------------------------------------------
+# the master
+
+
+class Master:
+    """A reusable co-simulation of a System.
+
+    Construction extracts every FMU once, checks the system against the
+    modelDescriptions, orders the exchange and instantiates one FMU2Slave per
+    instance. :meth:`run` can be called repeatedly (instances are reset with
+    fmi2Reset between runs); :meth:`close` (or the context manager) frees them and
+    removes the extracted folders.
+
+    Args:
+        system: the system to simulate.
+        step: communication step h [s] (default: the system's step).
+        start_time: t_0 [s] (default: the system's, else 0).
+        algorithm: "gauss-seidel" (default) or "jacobi".
+    """
+
+    def __init__(self, system: System, *, step: float | None = None, start_time: float | None = None,
+                 algorithm: str | None = None) -> None:
+        if not isinstance(system, System):
+            raise SystemError_(f"expected a System, got {type(system).__name__}")
+        self.system = system
+        self.step = _check_step(step if step is not None else system.step)
+        start = start_time if start_time is not None else system.start_time
+        self.start_time = _check_time(0.0 if start is None else start, "start_time")
+        self.algorithm = _check_algorithm(algorithm or system.algorithm or "gauss-seidel")
+        self.names = [inst.name for inst in system.instances]
+        self._archives: dict[str, FmuArchive] = {}
+        self._slaves: list[Slave] = []
+        self._closed = False
+        try:
+            archives = [self._archive(inst) for inst in system.instances]
+            self.interfaces = [a.interface for a in archives]
+            self._links = [self._resolve(conn) for conn in system.connections]
+            self._connected = {(link.dst, link.input) for link in self._links}
+            self._schedule: Schedule = build_schedule(self.names, self.interfaces, self._links)
+            self._defaults = [self._resolve_parameters(i, inst.parameters) for i, inst in enumerate(system.instances)]
+            self._slaves = [Slave(inst.name, archive) for inst, archive in zip(system.instances, archives)]
+            for slave in self._slaves:
+                self._instantiate(slave)
+        except BaseException:
+            self.close()
+            raise
+
+    # -- construction helpers -----------------------------------------------------
+
+    def _archive(self, inst: Instance) -> FmuArchive:
+        if isinstance(inst.fmu, bytes):
+            key = "sha256:" + hashlib.sha256(inst.fmu).hexdigest()
+        else:
+            key = str(Path(inst.fmu).resolve())
+        if key not in self._archives:
+            self._archives[key] = open_fmu(inst.fmu, f"instance {inst.name!r}")
+        return self._archives[key]
+
+    def _index(self, name: str) -> int:
+        if name not in self.names:
+            raise SystemError_(f"unknown instance {name!r}; instances: {', '.join(self.names)}")
+        return self.names.index(name)
+
+    def _resolve(self, conn: Connection) -> Link:
+        src, dst = self._index(conn.source_instance), self._index(conn.target_instance)
+        out = self._variable(src, conn.source_variable, "output", f"connection '{conn}'")
+        inp = self._variable(dst, conn.target_variable, "input", f"connection '{conn}'")
+        if out.kind == "S" or inp.kind == "S":
+            raise SystemError_(f"connection '{conn}': String variables cannot be connected")
+        if out.kind != inp.kind:
+            raise SystemError_(
+                f"connection '{conn}': type mismatch, {conn.source} is {out.type_name} but {conn.target} is {inp.type_name}"
+            )
+        return Link(src, out.name, dst, inp.name, out.kind)
+
+    def _variable(self, inst: int, name: str, causality: str, where: str) -> Variable:
+        iface = self.interfaces[inst]
+        allowed = iface.outputs if causality == "output" else iface.inputs
+        full = f"{self.names[inst]}.{name}"
+        var = iface.variables.get(name)
+        if var is None:
+            raise SystemError_(f"{where}: {self.names[inst]} has no variable {name!r}; "
+                               f"{causality}s: {iface.describe(allowed)}")
+        if var.causality != causality:
+            raise SystemError_(f"{where}: {full} is {_article(var.causality)} {var.causality}, not an {causality}; "
+                               f"{causality}s: {iface.describe(allowed)}")
+        return var
+
+    def _settable(self, inst: int) -> list[str]:
+        iface = self.interfaces[inst]
+        return [v.name for v in iface.variables.values()
+                if (v.causality == "parameter" and v.variability != "constant")
+                or (v.causality == "input" and (inst, v.name) not in self._connected)]
+
+    def _resolve_parameters(self, inst: int, values: Mapping[str, Any]) -> dict[str, tuple[Variable, Any]]:
+        iface = self.interfaces[inst]
+        resolved: dict[str, tuple[Variable, Any]] = {}
+        settable = self._settable(inst)
+        for name, value in values.items():
+            where = f"parameter {self.names[inst]}.{name}"
+            if name not in settable:
+                var = iface.variables.get(name)
+                if var is None:
+                    why = f"unknown parameter {name!r}"
+                elif (inst, name) in self._connected:
+                    why = f"input {name!r} is connected and cannot be set"
+                else:
+                    why = f"{name!r} is {_article(var.causality)} {var.causality} ({var.variability}) and cannot be set"
+                raise SystemError_(f"{self.names[inst]}: {why}; settable: {iface.describe(settable)}")
+            var = iface.variables[name]
+            resolved[name] = (var, _convert_value(var, value, where))
+        return resolved
+
+    def _instantiate(self, slave: Slave) -> None:
+        try:
+            slave.instantiate()
+        except FmiCallFailed:
+            raise CosimError(
+                f"{slave.name} failed at t={self.start_time:g} s: fmi2Instantiate failed — {slave.last_message()}",
+                instance=slave.name, time=self.start_time, status="fmi2Instantiate failed",
+                fmu_log=list(slave.log),
+            ) from None
+
+    # -- public -------------------------------------------------------------------
+
+    @property
+    def output_columns(self) -> list[str]:
+        """Names "instance.variable" of every logged output (String outputs are not logged)."""
+        return [f"{self.names[i]}.{o}" for i, iface in enumerate(self.interfaces)
+                for o in iface.outputs if iface.variables[o].kind != "S"]
+
+    @property
+    def unzip_dirs(self) -> list[Path]:
+        """Folders the FMUs were extracted to (deleted by :meth:`close`)."""
+        return [archive.unzipdir for archive in self._archives.values()]
+
+    def fmu_log(self, instance: str) -> list[str]:
+        """The last log messages of ``instance`` (oldest first)."""
+        return list(self._slaves[self._index(instance)].log)
+
+    def run(
+        self,
+        stop_time: float | None = None,
+        *,
+        parameters: ParameterOverrides | None = None,
+        log_every: int = 1,
+        log_inputs: Sequence[str] = (),
+        csv: PathLike | None = None,
+        npz: PathLike | None = None,
+        progress: bool | None = None,
+    ) -> CosimResult:
+        """Simulate from start_time to ``stop_time`` [s] and return the logged result.
+
+        Args:
+            stop_time: end of the horizon [s] (default: the system's stop_time).
+            parameters: per-instance start values for this run, over the Instance ones,
+                e.g. ``{"plant": {"phi0": 0.3}}``.
+            log_every: log every n-th communication point (the last one always).
+            log_inputs: extra inputs to log, as "instance.variable".
+            csv, npz: files to write (atomically), also when the run stops early.
+            progress: tqdm bar on/off; None = only when stderr is a terminal.
+
+        Raises:
+            SystemError_ (a ValueError) for invalid arguments; CosimError when an FMU
+            fails or the run is interrupted (partial result in ``err.result``; the
+            files are written with the rows logged so far).
+        """
+        if self._closed:
+            raise SystemError_("this Master is closed")
+        stop = stop_time if stop_time is not None else self.system.stop_time
+        if stop is None:
+            raise SystemError_("no stop_time given (argument or the system file's \"stop_time\")")
+        stop = _check_time(stop, "stop_time")
+        n_steps = count_steps(self.start_time, stop, self.step)
+        every = _check_log_every(log_every)
+        params = self._merge_parameters(parameters)
+        plan = self._build_plan(self._check_log_inputs(log_inputs))
+        recorder = Recorder(n_steps // every + 3, plan.real, plan.ints, plan.columns)
+        started = _time.perf_counter()
+        error: CosimError | None = None
+        try:
+            for slave in self._slaves:
+                slave.prepare()
+            calls = self._bind(plan)
+            self._initialize(calls, plan, params, stop)
+            self._advance(calls, plan, recorder, n_steps, every, progress)
+        except (_Stop, FmiCallFailed, KeyboardInterrupt) as exc:
+            error = self._describe_failure(exc, plan, recorder)
+        finally:
+            for slave in self._slaves:
+                slave.terminate()
+        result = CosimResult(
+            data=recorder.finish(),
+            status="completed" if error is None else "stopped",
+            message=None if error is None else str(error),
+            steps=n_steps if error is None else self._steps_done(error.time),
+            wall_time=_time.perf_counter() - started,
+            step=self.step,
+            algorithm=self.algorithm,
+            start_time=self.start_time,
+            stop_time=stop,
+        )
+        self._write(result, csv, npz)
+        if error is not None:
+            error.result = result
+            raise error
+        return result
+
+    def close(self) -> None:
+        """Free every instance, unload the libraries and delete the extracted FMUs."""
+        if getattr(self, "_closed", True):
+            return
+        self._closed = True
+        for slave in self._slaves:
+            with contextlib.suppress(Exception):  # best effort: free the others regardless
+                slave.close()
+        for archive in self._archives.values():
+            archive.remove()
+        self._archives.clear()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
+
+    # -- run helpers ----------------------------------------------------------------
+
+    def _merge_parameters(self, overrides: ParameterOverrides | None) -> list[dict[str, tuple[Variable, Any]]]:
+        merged = [dict(d) for d in self._defaults]
+        for inst, name, value in iter_parameter_items(overrides):
+            if inst not in self.names:
+                raise SystemError_(f"parameter overrides: unknown instance {inst!r}; instances: {', '.join(self.names)}")
+            i = self._index(inst)
+            merged[i].update(self._resolve_parameters(i, {name: value}))
+        return merged
+
+    def _check_log_inputs(self, log_inputs: Sequence[str]) -> list[tuple[int, str]]:
+        if isinstance(log_inputs, str):
+            log_inputs = (log_inputs,)
+        chosen: list[tuple[int, str]] = []
+        for item in log_inputs:
+            inst, dot, name = str(item).partition(".")
+            if not dot or inst not in self.names:
+                raise SystemError_(f"log_inputs: {item!r} is not 'instance.input'; instances: {', '.join(self.names)}")
+            i = self._index(inst)
+            var = self._variable(i, name, "input", f"log_inputs {item!r}")
+            if var.kind == "S":
+                raise SystemError_(f"log_inputs: {item} is a String input and cannot be logged as a number")
+            if (i, name) in chosen:
+                raise SystemError_(f"log_inputs: {item} is listed twice")
+            chosen.append((i, name))
+        return chosen
+
+    # -- plan -------------------------------------------------------------------------
+
+    def _build_plan(self, log_inputs: list[tuple[int, str]]) -> _Plan:
+        """Allocate value slots and lay out the call sequences of the chosen algorithm."""
+        sched = self._schedule
+        layout = _Layout()
+        self._layout_outputs(layout, [op for op in sched.exchange if op.action == "read"])
+        gs = self.algorithm == "gauss-seidel"
+        exchange_sets = [op for op in sched.exchange if op.action == "set"]
+        loop_sets = exchange_sets if gs else self._jacobi_sets()
+        slots = {op: self._set_slots(layout, op) for op in dict.fromkeys(exchange_sets + loop_sets)}
+        for op in loop_sets:
+            buf, start, _ = slots[op]
+            for k, name in enumerate(op.names):
+                layout.inp[(op.inst, name)] = (buf, start + k)
+        once = []
+        for i, name in log_inputs:
+            if (i, name) not in layout.inp:
+                kind = self.interfaces[i].variables[name].kind
+                start = layout.take(kind, 1)
+                layout.inp[(i, name)] = (layout.buffer_of(kind), start)
+                once.append(_Item(Op("read", i, kind, (name,)), layout.buffer_of(kind), start))
+        exchange = self._sequence(layout, sched.exchange, slots)
+        nft_reads = self._block_reads(layout, lambda i, o: o not in sched.feedthrough[i])
+        all_reads = self._block_reads(layout, lambda i, o: True)
+        real = (c_double * layout.size["R"])()
+        ints = (c_int * max(layout.size["I"], 1))()
+        return _Plan(
+            real=real,
+            ints=ints,
+            tcur=c_double.from_buffer(real, 0),
+            columns=self._columns(layout, log_inputs),
+            init=nft_reads + exchange,
+            reads=all_reads,
+            once=once,
+            pre=exchange if gs else all_reads + self._sequence(layout, loop_sets, slots),
+            post=nft_reads if gs else [],
+        )
+
+    def _layout_outputs(self, layout: _Layout, ft_reads: list[Op]) -> None:
+        """Per (instance, kind): outputs without feedthrough first, then feedthrough ones in exchange order."""
+        ft_order = {(op.inst, name): (pos, k) for pos, op in enumerate(ft_reads) for k, name in enumerate(op.names)}
+        for i, iface in enumerate(self.interfaces):
+            for kind in ("R", "I", "B"):
+                names = [o for o in iface.outputs if iface.variables[o].kind == kind]
+                names.sort(key=lambda o: (1,) + ft_order[(i, o)] if (i, o) in ft_order else (0, 0, 0))
+                start = layout.take(kind, len(names))
+                for k, name in enumerate(names):
+                    layout.out[(i, name)] = (layout.buffer_of(kind), start + k)
+
+    def _set_slots(self, layout: _Layout, op: Op) -> tuple[str, int, tuple[tuple[int, int], ...]]:
+        """Slots of a set op: its sources' slots if consecutive (no copy), else dedicated ones plus copy pairs."""
+        source = {(link.dst, link.input): (link.src, link.output) for link in self._links}
+        slots = [layout.out[source[(op.inst, u)]][1] for u in op.names]
+        buf = layout.buffer_of(op.kind)
+        if all(slot == slots[0] + k for k, slot in enumerate(slots)):
+            return buf, slots[0], ()
+        start = layout.take(op.kind, len(op.names))
+        return buf, start, tuple((start + k, slot) for k, slot in enumerate(slots))
+
+    def _sequence(self, layout: _Layout, ops: list[Op], slots: dict) -> list[_Item]:
+        """Items for scheduled ops; a set with dedicated slots is preceded by its copy."""
+        items: list[_Item] = []
+        for op in ops:
+            if op.action == "read":
+                buf, start = layout.out[(op.inst, op.names[0])]
+                items.append(_Item(op, buf, start))
+                continue
+            buf, start, pairs = slots[op]
+            if pairs:
+                items.append(_Item(None, buf, start, pairs))
+            items.append(_Item(op, buf, start))
+        return items
+
+    def _jacobi_sets(self) -> list[Op]:
+        """One set per (instance, kind) over all its connected inputs."""
+        ops: list[Op] = []
+        for i, iface in enumerate(self.interfaces):
+            for kind in ("R", "I", "B"):
+                names = tuple(u for u in iface.inputs if (i, u) in self._connected and iface.variables[u].kind == kind)
+                if names:
+                    ops.append(Op("set", i, kind, names))
+        return ops
+
+    def _block_reads(self, layout: _Layout, keep: Callable[[int, str], bool]) -> list[_Item]:
+        """One read per (instance, kind) over the kept outputs, in slot order."""
+        items = []
+        for i, iface in enumerate(self.interfaces):
+            for kind in ("R", "I", "B"):
+                names = [o for o in iface.outputs if iface.variables[o].kind == kind and keep(i, o)]
+                if names:
+                    names.sort(key=lambda o: layout.out[(i, o)][1])
+                    buf, start = layout.out[(i, names[0])]
+                    items.append(_Item(Op("read", i, kind, tuple(names)), buf, start))
+        return items
+
+    def _columns(self, layout: _Layout, log_inputs: list[tuple[int, str]]) -> list[tuple[str, str, int]]:
+        columns = []
+        for i, iface in enumerate(self.interfaces):
+            for o in iface.outputs:
+                if iface.variables[o].kind != "S":
+                    buf, slot = layout.out[(i, o)]
+                    columns.append((f"{self.names[i]}.{o}", buf, slot))
+        for i, name in log_inputs:
+            buf, slot = layout.inp[(i, name)]
+            columns.append((f"{self.names[i]}.{name}", buf, slot))
+        return columns
+
+    def _bind(self, plan: _Plan) -> _Calls:
+        """Concrete raw calls for the plan, bound to the current components."""
+
+        def bind(items: list[_Item]) -> list[Call]:
+            return [self._call(plan, item) for item in items]
+
+        h = c_double(self.step)
+        steps = [(s.do_step, (s.component, plan.tcur, h, 1), (j, "fmi2DoStep")) for j, s in enumerate(self._slaves)]
+        return _Calls(bind(plan.init), bind(plan.reads), bind(plan.once), bind(plan.pre), steps, bind(plan.post))
+
+    def _call(self, plan: _Plan, item: _Item) -> Call:
+        buffer = plan.real if item.buf == "R" else plan.ints
+        if item.op is None:
+            return (_copier(buffer, item.pairs), (), (-1, "copy"))
+        op = item.op
+        slave = self._slaves[op.inst]
+        variables = self.interfaces[op.inst].variables
+        n = len(op.names)
+        vrs = (c_uint * n)(*(variables[name].vr for name in op.names))
+        ctype = c_double if item.buf == "R" else c_int
+        view = (ctype * n).from_buffer(buffer, item.start * ctypes.sizeof(ctype))
+        functions = slave.get if op.action == "read" else slave.set
+        name = ("fmi2Get" if op.action == "read" else "fmi2Set") + _FMI_TYPE[op.kind]
+        return (functions[op.kind], (slave.component, vrs, c_size_t(n), view), (op.inst, name))
+
+    # -- stepping -----------------------------------------------------------------------
+
+    def _initialize(self, calls: _Calls, plan: _Plan, params: list[dict[str, tuple[Variable, Any]]],
+                    stop: float) -> None:
+        """setupExperiment, start values, enter init mode, one propagation, exit, read outputs."""
+        plan.tcur.value = self.start_time
+        for slave, values in zip(self._slaves, params):
+            slave.setup_experiment(self.start_time, stop)
+            for var, value in values.values():
+                slave.set_value(var, value)
+        for slave in self._slaves:
+            slave.enter_initialization_mode()
+        _execute(calls.init, "init")
+        for slave in self._slaves:
+            slave.exit_initialization_mode()
+        _execute(calls.reads, "init")
+        _execute(calls.once, "init")
+
+    def _advance(self, calls: _Calls, plan: _Plan, recorder: Recorder, n_steps: int, every: int,
+                 progress: bool | None) -> None:
+        """Communication points 0..N: the loop in chunks (progress updates), then the last exchange and row."""
+        bar = _progress_bar(n_steps, progress)
+        try:
+            k = 0
+            while k < n_steps:
+                chunk = min(PROGRESS_EVERY, n_steps - k)
+                _steps(calls, plan.tcur, recorder, self.start_time, self.step, k, k + chunk, every)
+                k += chunk
+                plan.tcur.value = self.start_time + k * self.step  # k steps are done
+                if bar is not None:
+                    bar.update(chunk)
+            plan.tcur.value = self.start_time + n_steps * self.step
+            _execute(calls.pre, "exchange")
+            recorder.append()
+        finally:
+            if bar is not None:
+                bar.close()
+
+    # -- failures -------------------------------------------------------------------
+
+    def _describe_failure(self, exc: BaseException, plan: _Plan, recorder: Recorder) -> CosimError:
+        t = plan.tcur.value
+        if isinstance(exc, KeyboardInterrupt):
+            return CosimInterrupted(f"interrupted at t={t:g} s: KeyboardInterrupt", instance=None, time=t,
+                                    status="KeyboardInterrupt")
+        if isinstance(exc, FmiCallFailed):
+            slave, function, status = exc.slave, exc.function, exc.status
+        else:
+            slave, function, status = self._slaves[exc.who[0]], exc.who[1], exc.status
+            slave.note_failure(status)
+            if exc.phase == "step" and recorder.last_time() != t:
+                recorder.append()  # every value at t_k was read before the failing doStep
+            elif exc.phase == "post":
+                t = self.start_time + (self._steps_done(t) + 1) * self.step
+        label = f"{function} returned {status_name(status)}"
+        message = f"{slave.name} failed at t={t:g} s: {label} — {slave.last_message()}"
+        return CosimError(message, instance=slave.name, time=t, status=label, fmu_log=list(slave.log))
+
+    def _steps_done(self, t: float) -> int:
+        """Macro steps completed when stopping at communication point ``t`` [s]."""
+        return max(0, round((t - self.start_time) / self.step))
+
+    @staticmethod
+    def _write(result: CosimResult, csv: PathLike | None, npz: PathLike | None) -> None:
+        if csv is not None:
+            write_csv(csv, result.data)
+        if npz is not None:
+            write_npz(npz, result.data, result.metadata())
+
+
+# ----------------------------------------------------------------------------------
+# loop functions
+
+
+def _execute(calls: list[Call], phase: str) -> None:
+    for fn, args, who in calls:
+        status = fn(*args)
+        if status > 1:
+            raise _Stop(who, status, phase)
+
+
+def _steps(calls: _Calls, tcur: c_double, recorder: Recorder, t0: float, h: float, k_from: int, k_to: int,
+           every: int) -> None:
+    """Communication points k_from..k_to-1: exchange, log, doStep, post reads. The hot loop."""
+    pre, steps, post = calls.pre, calls.steps, calls.post
+    append = recorder.append
+    for k in range(k_from, k_to):
+        tcur.value = t0 + k * h
+        for fn, args, who in pre:
+            status = fn(*args)
+            if status > 1:
+                raise _Stop(who, status, "exchange")
+        if k % every == 0:
+            append()
+        for fn, args, who in steps:
+            status = fn(*args)
+            if status > 1:
+                raise _Stop(who, status, "step")
+        for fn, args, who in post:
+            status = fn(*args)
+            if status > 1:
+                raise _Stop(who, status, "post")
+
+
+def _progress_bar(total: int, progress: bool | None) -> Any:
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="step", desc="co-simulation", leave=False, mininterval=0.5)
+
+
+# ----------------------------------------------------------------------------------
+# one-shot convenience
+
+
+def simulate(
+    system: System,
+    stop_time: float | None = None,
+    *,
+    step: float | None = None,
+    start_time: float | None = None,
+    algorithm: str | None = None,
+    parameters: ParameterOverrides | None = None,
+    log_every: int = 1,
+    log_inputs: Sequence[str] = (),
+    csv: PathLike | None = None,
+    npz: PathLike | None = None,
+    progress: bool | None = None,
+) -> CosimResult:
+    """Build a Master, run it once and close it; see :class:`Master` and :meth:`Master.run`."""
+    with Master(system, step=step, start_time=start_time, algorithm=algorithm) as master:
+        return master.run(stop_time, parameters=parameters, log_every=log_every, log_inputs=log_inputs,
+                          csv=csv, npz=npz, progress=progress)
