@@ -134,24 +134,25 @@ def _system_from_args(args):
             raise UsageError(f"file not found: {f}")
     sets = _assignments(args.set)
     if len(files) == 1 and files[0].suffix.lower() in (".json", ".ssp"):
-        system = System.from_file(files[0]) if hasattr(System, "from_file") else System.from_json(files[0])
+        system = System.from_json(files[0])
     elif len(files) == 2:
         plant_params = x0_parameters(_floats(args.x0, 4, "--x0")) if args.x0 else {}
         system = closed_loop_system(files[0], files[1], plant_params)
     else:
         raise UsageError("simulate takes a plant FMU and a controller FMU, or one system file (.json or .ssp)")
-    return system.with_parameters(sets) if sets else system
+    return system, sets
 
 
 def cmd_simulate(args) -> int:
     from .cosim import simulate
 
-    system = _system_from_args(args)
-    stop = args.stop if args.stop is not None else getattr(system, "stop_time", None) or 20.0
-    step = args.step if args.step is not None else getattr(system, "step", None) or 1e-3
-    algorithm = args.algorithm or getattr(system, "algorithm", None) or "gauss-seidel"
+    system, sets = _system_from_args(args)
+    stop = args.stop if args.stop is not None else system.stop_time or 20.0
+    step = args.step if args.step is not None else system.step or 1e-3
+    algorithm = args.algorithm or system.algorithm or "gauss-seidel"
     csv = args.csv or ("results/simulation.csv" if not args.npz else None)
-    result = simulate(system, stop_time=stop, step=step, algorithm=algorithm, log_every=args.log_every,
+    result = simulate(system, stop_time=stop, step=step, algorithm=algorithm, parameters=sets or None,
+                      log_every=args.log_every,
                       csv=csv, npz=args.npz, progress=None if not args.quiet else False)
     print(f"{result.status}: {result.steps} macro steps of {step:g} s to t = {stop:g} s, {algorithm}, "
           f"{result.wall_time:.2f} s wall ({result.steps / max(result.wall_time, 1e-9):,.0f} steps/s)")

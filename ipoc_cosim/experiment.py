@@ -59,7 +59,7 @@ def trajectory_columns(data: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def compare(cols: Mapping[str, np.ndarray], ref: reference.Trajectory) -> dict[str, float]:
-    """Largest |FMU − reference| per state and for u, over the common time grid."""
+    """Largest |FMU − reference| per state and for u over the common time grid ('states': the largest of the four)."""
     if len(cols["time"]) != len(ref.t) or np.max(np.abs(cols["time"] - ref.t)) > 1e-9:
         raise ValueError("the co-simulation and reference time grids differ")
     dev = {n: float(np.max(np.abs(cols[n] - ref.x[:, i]))) for i, n in enumerate(STATE_NAMES)}
@@ -106,15 +106,18 @@ def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_ti
                           log_inputs=(f"{PLANT}.u",), csv=out / f"{name}.csv", progress=progress)
         cols = trajectory_columns(result.data)
         runs[name] = cols
-        ref = reference.sampled(plant_params, design, PAPER.x0, stop_time, step,
-                                semantics=ALGORITHM_SEMANTICS[algorithm])
+        sem = ALGORITHM_SEMANTICS[algorithm]
+        refs = {"sampled_rk4": reference.sampled(plant_params, design, PAPER.x0, stop_time, step, semantics=sem),
+                "sampled_solve_ivp": reference.sampled(plant_params, design, PAPER.x0, stop_time, step,
+                                                       semantics=sem, integrator="solve_ivp"),
+                "continuous": reference.continuous(plant_params, design, PAPER.x0, stop_time, dt_out=step)}
         m = metrics(cols["time"], np.column_stack([cols[n] for n in STATE_NAMES]), cols["u"])
         summary["designs"][name] = {
             "theorem": design.theorem, "alpha": design.alpha, "lambda": design.lam,
             "certificate_min_margin": design.certificate.min_margin,
             "metrics": {k: (_finite(v) if isinstance(v, float) else v) for k, v in m.as_dict().items()},
             "paper_reported": REPORTED.get(name),
-            "max_deviation_from_reference": compare(cols, ref),
+            "max_deviation_from_reference": {k: compare(cols, r) for k, r in refs.items()},
             "left_box": bool(np.any(cols.get("in_box", np.ones(1)) < 0.5)),
             "csv": f"{name}.csv", "fmu": str(Path(fmus[name]).relative_to(out)),
             "cosim_wall_time": result.wall_time, "macro_steps": result.steps,
@@ -132,12 +135,13 @@ def format_table(summary: Mapping[str, Any]) -> str:
         return "—" if v is None else f"{v:.3g}{unit}"
 
     lines = ["| design | peak abs x_d | paper | x_d settles | paper | phi settles | paper | peak abs u | "
-             "max dev. from reference |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "max state dev. vs sampled ref. (RK4 / solve_ivp) | vs continuous ref.: x_d, phi |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for name, d in summary["designs"].items():
-        m, rep = d["metrics"], d["paper_reported"] or {}
+        m, rep, dev = d["metrics"], d["paper_reported"] or {}, d["max_deviation_from_reference"]
         lines.append(f"| {name} | {f(m['peak_xd'], ' m')} | {f(rep.get('peak_xd'), ' m')} | "
                      f"{f(m['settle_xd'], ' s')} | {f(rep.get('settle_xd'), ' s')} | {f(m['settle_phi'], ' s')} | "
                      f"{f(rep.get('settle_phi'), ' s')} | {f(m['peak_u'], ' N')} | "
-                     f"{d['max_deviation_from_reference']['states']:.1e} |")
+                     f"{dev['sampled_rk4']['states']:.1e} / {dev['sampled_solve_ivp']['states']:.1e} | "
+                     f"{dev['continuous']['x_d']:.1e} m, {dev['continuous']['phi']:.1e} rad |")
     return "\n".join(lines)
