@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Mapping
@@ -17,6 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import reference
+from .atomic import atomic_write_text
 from .cosim import Connection, Instance, System, simulate
 from .design import Design
 from .fmu_build import build_all
@@ -68,17 +67,6 @@ def compare(cols: Mapping[str, np.ndarray], ref: reference.Trajectory) -> dict[s
     return dev
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _finite(v: float) -> float | None:
     return v if math.isfinite(v) else None
 
@@ -125,7 +113,7 @@ def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_ti
     figures = plot_runs(runs, out, title_suffix=f" ({variant} T–S model, g = {plant_params.g:g} m/s²)")
     summary["figures"] = [p.name for p in figures]
     summary["times"] = {"design": t_design, "build": t_build, "total": time.perf_counter() - t0}
-    _atomic_write(out / "summary.json", json.dumps(summary, indent=1))
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary
 
 

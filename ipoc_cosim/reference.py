@@ -97,8 +97,8 @@ def sampled(plant: Params, design: Design, x0, t_end: float, h: float = 1e-3, se
             if integrator == "rk4":
                 nxt = rk4_step_scalar(m0, m1, l, g, state, uk, h, nsub)
             else:
-                sol = solve_ivp(lambda _t, y: rhs(plant, y, uk), (0.0, h), state, method="DOP853",
-                                rtol=rtol, atol=atol)
+                sol = solve_ivp(lambda _t, y, uu: rhs(plant, y, uu), (0.0, h), state, method="DOP853",
+                                args=(uk,), rtol=rtol, atol=atol)
                 nxt = tuple(float(v) for v in sol.y[:, -1])
         except (ValueError, OverflowError):       # math.sin(inf) and friends: the run diverged
             nxt = (np.nan,) * 4

@@ -1,6 +1,5 @@
 """Sampled-data stability bound at the origin vs simulation of the nonlinear sampled loop."""
 import numpy as np
-import pytest
 
 from ipoc_cosim import reference as R
 from ipoc_cosim.params import PAPER

@@ -10,63 +10,19 @@ import csv
 import ctypes
 import io
 import os
-import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
 
+from ..atomic import atomic_write, atomic_write_text  # noqa: F401  (re-exported)
+
 PathLike = str | os.PathLike
 
 # ----------------------------------------------------------------------------------
 # atomic files
-
-
-def atomic_write(path: PathLike, write: Callable[[BinaryIO], None]) -> Path:
-    """Write a file atomically: ``write(fileobj)`` fills a temp file that replaces ``path``.
-
-    The temporary file lives in the destination folder (so os.replace is atomic), is
-    fsync'ed before the replace, and is removed if ``write`` raises.
-    """
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp_name, path)
-    except BaseException:
-        try:
-            os.unlink(tmp_name)
-        except FileNotFoundError:
-            pass
-        raise
-    _fsync_dir(folder)
-    return path
-
-
-def atomic_write_text(path: PathLike, text: str) -> Path:
-    """Atomically write UTF-8 text to ``path``."""
-    return atomic_write(path, lambda handle: handle.write(text.encode("utf-8")))
-
-
-def _fsync_dir(folder: Path) -> None:
-    """Best-effort fsync of a directory so the rename itself is durable."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 # ----------------------------------------------------------------------------------
