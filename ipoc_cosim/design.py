@@ -88,6 +88,15 @@ class Design:
         q = np.linalg.inv(self.Z)
         return 0.5 * (q + q.T)
 
+    def level_set_extent(self, x0) -> tuple[float, float, bool]:
+        """The Lyapunov level set {x^T Q x <= x0^T Q x0} through x0 (shape (4,)): its largest |phi| (rad) and
+        |dphi| (rad/s), and whether it lies inside the modelling box (only then is the T–S guarantee certified
+        along every trajectory from x0)."""
+        x = np.asarray(x0, dtype=float)
+        c = float(x @ self.Q @ x)
+        phi, dphi = math.sqrt(c * self.Z[2, 2]), math.sqrt(c * self.Z[3, 3])
+        return phi, dphi, bool(phi <= self.box.phi_max and dphi <= self.box.dphi_max)
+
     @property
     def name(self) -> str:
         return self.options.get("name") or self.theorem
@@ -104,6 +113,11 @@ class Design:
             lines.append("  " + ", ".join(extras))
         if self.options.get("alpha_tol") is not None:
             lines.append(f"  largest alpha found by bisection to {self.options['alpha_tol']:g}")
+        if self.x0:
+            phi, dphi, inside = self.level_set_extent(self.x0)
+            lines.append(f"  level set through x0 reaches |phi| <= {phi:.3g} rad, |dphi| <= {dphi:.3g} rad/s: "
+                         + ("inside the modelling box" if inside else
+                            f"NOT inside the box (|phi| <= {self.box.phi_max:.3g}, |dphi| <= {self.box.dphi_max:.3g})"))
         if self.certificate.margins:
             lines.append(f"  certificate: min eigenvalue margin {self.certificate.min_margin:.3e} "
                          f"({self.certificate.worst}) over {len(self.certificate.margins)} LMIs")

@@ -100,8 +100,10 @@ def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_ti
                                                        semantics=sem, integrator="solve_ivp"),
                 "continuous": reference.continuous(plant_params, design, PAPER.x0, stop_time, dt_out=step)}
         m = metrics(cols["time"], np.column_stack([cols[n] for n in STATE_NAMES]), cols["u"])
+        phi_ext, dphi_ext, inside = design.level_set_extent(PAPER.x0)
         summary["designs"][name] = {
             "theorem": design.theorem, "alpha": design.alpha, "lambda": design.lam,
+            "level_set_through_x0": {"phi_max": phi_ext, "dphi_max": dphi_ext, "inside_box": inside},
             "certificate_min_margin": design.certificate.min_margin,
             "metrics": {k: (_finite(v) if isinstance(v, float) else v) for k, v in m.as_dict().items()},
             "paper_reported": REPORTED.get(name),

@@ -35,3 +35,18 @@ def test_shape_checked(designs):
 def test_summary_mentions_key_numbers(designs):
     s = designs["theorem2"].summary()
     assert "alpha = 0.9" in s and "certificate" in s
+
+
+def test_level_set_extent(designs):
+    import math
+    from ipoc_cosim.params import PAPER
+    d = designs["theorem2"]
+    phi, dphi, inside = d.level_set_extent(PAPER.x0)
+    # brute force: the largest |phi| on the ellipsoid x^T Q x = c is sqrt(c Z33)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(200_000, 4))
+    x0 = np.array(PAPER.x0)
+    c = x0 @ d.Q @ x0
+    x *= np.sqrt(c / np.einsum("ni,ij,nj->n", x, d.Q, x))[:, None]
+    assert np.max(np.abs(x[:, 2])) <= phi * (1 + 1e-12) and np.max(np.abs(x[:, 2])) > 0.95 * phi
+    assert phi >= abs(x0[2]) and inside == (phi <= math.pi / 3 and dphi <= 6.0)

@@ -1,0 +1,101 @@
+"""Co-simulation speed: 20 s at 1 ms (20,000 macro steps), plant + Theorem 2 controller.
+
+Peers in one run: our master (Gauss–Seidel, Jacobi), libcosim on the same FMUs, an in-process loop that
+calls the same kernel code the FMUs carry without FMI (and does the same work per step: u, V, in_box,
+RK4, one logged row), and the scipy references (sampled-data with solve_ivp per step, continuous).
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ipoc_cosim import reference as R
+from ipoc_cosim.cosim import Master
+from ipoc_cosim.experiment import closed_loop_system, x0_parameters
+from ipoc_cosim.memberships import memberships_scalar, premises_scalar
+from ipoc_cosim.params import PAPER
+from ipoc_cosim.pdc import lyapunov_scalar
+from ipoc_cosim.plant import rk4_step_scalar, substeps
+
+STOP, STEP = 20.0, 1e-3
+N = round(STOP / STEP)
+
+
+def in_process_loop(design, x0=PAPER.x0, stop: float = STOP, h: float = STEP) -> np.ndarray:
+    """Gauss–Seidel loop on the kernels without FMI: per step u, V, in_box, a logged row and the RK4 step."""
+    p = PAPER.params
+    K, bounds, Q = design.K.tolist(), design.bounds.tolist(), design.Q.tolist()
+    dm0, dm1 = design.params.m0, design.params.m1
+    phi_max, dphi_max = design.box.phi_max, design.box.dphi_max
+    n = round(stop / h)
+    nsub = substeps(h, 1e-3)
+    log = np.empty((n + 1, 8))
+    x = tuple(float(v) for v in x0)
+    for k in range(n + 1):
+        h_r, _ = memberships_scalar(premises_scalar(dm0, dm1, x[2], x[3]), bounds)
+        u = 0.0
+        for hr, kr in zip(h_r, K):
+            u -= hr * (kr[0] * x[0] + kr[1] * x[1] + kr[2] * x[2] + kr[3] * x[3])
+        v = lyapunov_scalar(Q, x)
+        inside = abs(x[2]) <= phi_max and abs(x[3]) <= dphi_max
+        log[k] = (k * h, *x, u, v, inside)
+        if k < n:
+            x = rk4_step_scalar(p.m0, p.m1, p.l, p.g, x, u, h, nsub)
+    return log
+
+
+def _best_rate(fn, repeats: int) -> tuple[float, list[float]]:
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        rates.append(N / (time.perf_counter() - t0))
+    return sorted(rates)[len(rates) // 2], rates
+
+
+def run(fmus: dict[str, Path], designs: dict, repeats: int = 5) -> dict:
+    d = designs["theorem2"]
+    system = closed_loop_system(fmus["plant"], fmus["theorem2"], x0_parameters(PAPER.x0))
+    out: dict = {"macro_steps": N, "step": STEP}
+    for alg in ("gauss-seidel", "jacobi"):
+        with Master(system, step=STEP, algorithm=alg) as m:
+            m.run(0.1, progress=False)                     # warm: extraction/instantiation not timed
+            out[f"master_{alg}"], out[f"master_{alg}_all"] = _best_rate(lambda m=m: m.run(STOP, progress=False),
+                                                                          repeats)
+    out["in_process"], out["in_process_all"] = _best_rate(lambda: in_process_loop(d), repeats)
+    try:
+        from ipoc_cosim.interop.libcosim import run_libcosim
+    except ImportError as exc:                              # libcosimpy missing: say so in the table
+        out["libcosim"] = None
+        out["libcosim_note"] = f"not run: {exc}"
+    else:
+        out["libcosim"], out["libcosim_all"] = _best_rate(
+            lambda: run_libcosim(system, stop_time=STOP, step=STEP), max(2, repeats // 2))
+    out["scipy_sampled"], _ = _best_rate(lambda: R.sampled(PAPER.params, d, PAPER.x0, STOP, STEP,
+                                                            integrator="solve_ivp"), 1)
+    out["scipy_continuous"], _ = _best_rate(lambda: R.continuous(PAPER.params, d, PAPER.x0, STOP, STEP), 3)
+    gs = out["master_gauss-seidel"]
+    out["fmi_overhead"] = out["in_process"] / gs
+    out["vs_libcosim"] = gs / out["libcosim"] if out.get("libcosim") else None
+    return out
+
+
+def table(r: dict) -> list[str]:
+    def row(name, key, target=""):
+        v = r.get(key)
+        ratio = f"{r['master_gauss-seidel'] / v:.2f}×" if v else "—"
+        return f"| {name} | {v:,.0f} | {ratio} | {target} |" if v else f"| {name} | {r.get(key + '_note', '—')} | | {target} |"
+
+    return [
+        "| co-simulation, 20 s at 1 ms, plant + Theorem 2 | macro steps/s | our GS master ÷ this | target |",
+        "|---|---|---|---|",
+        row("our master, Gauss–Seidel", "master_gauss-seidel", "≥ 30,000"),
+        row("our master, Jacobi", "master_jacobi", "≥ 30,000"),
+        row("libcosim (same FMUs)", "libcosim", "ours ≥ 3× faster"),
+        row("in-process loop, same kernels, no FMI", "in_process",
+            f"FMI overhead ≤ 2× (measured {r['fmi_overhead']:.2f}×)"),
+        row("scipy: sampled-data, solve_ivp per step", "scipy_sampled"),
+        row("scipy: continuous PDC, solve_ivp", "scipy_continuous"),
+    ]
