@@ -23,7 +23,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(Path(__file__).with_name("results.json")))
     args = ap.parse_args(argv)
     sections = args.only or list(SECTIONS)
-    results: dict = {"machine": machine()}
+    out_path = Path(args.out)
+    results: dict = json.loads(out_path.read_text()) if args.only and out_path.is_file() else {}
+    results["machine"] = machine()
     lines: list[str] = [f"Machine: {results['machine']['platform']}, {results['machine']['cpus']} CPUs, "
                         f"Python {results['machine']['python']} — {results['machine']['date']}", ""]
     designs = paper_designs("exact")

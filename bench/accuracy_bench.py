@@ -10,7 +10,7 @@ import numpy as np
 
 from ipoc_cosim import reference as R
 from ipoc_cosim.cosim import Master
-from ipoc_cosim.experiment import closed_loop_system, trajectory_columns, x0_parameters
+from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_parameters
 from ipoc_cosim.params import PAPER
 from ipoc_cosim.sampling import largest_stable_step
 

@@ -7,7 +7,7 @@ import sys
 
 SCRIPT = r"""
 import json, resource, sys
-from ipoc_cosim.experiment import closed_loop_system, x0_parameters
+from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
 from ipoc_cosim.params import PAPER
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 if sys.argv[3] == "run":

@@ -125,7 +125,7 @@ def cmd_build(args) -> int:
 
 def _system_from_args(args):
     from .cosim import System
-    from .experiment import closed_loop_system, x0_parameters
+    from .closed_loop import closed_loop_system, x0_parameters
 
     files = [Path(f) for f in args.files]
     for f in files:

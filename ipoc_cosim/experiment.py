@@ -2,7 +2,7 @@
 co-simulate each controller FMU with the plant FMU, compare with the sampled-data reference, and write
 CSV logs, ``summary.json`` and figures 2–6.
 
-This is the one place that wires pendulum FMUs together (the master itself knows only FMI).
+The wiring itself lives in :mod:`ipoc_cosim.closed_loop` (the master knows only FMI).
 """
 from __future__ import annotations
 
@@ -16,7 +16,8 @@ import numpy as np
 
 from . import reference
 from .atomic import atomic_write_text
-from .cosim import Connection, Instance, System, simulate
+from .closed_loop import CONTROLLER, PLANT, closed_loop_system, trajectory_columns, x0_parameters  # noqa: F401
+from .cosim import simulate
 from .design import Design
 from .fmu_build import build_all
 from .metrics import metrics
@@ -24,37 +25,7 @@ from .paper import REPORTED, paper_designs
 from .params import PAPER, STATE_NAMES, Params
 from .plots import plot_runs
 
-PLANT, CONTROLLER = "plant", "controller"
 ALGORITHM_SEMANTICS = {"gauss-seidel": "gauss-seidel", "jacobi": "jacobi"}
-
-
-def closed_loop_system(plant_fmu: "str | Path | bytes", controller_fmu: "str | Path | bytes",
-                       plant_parameters: Mapping[str, float] | None = None,
-                       controller_parameters: Mapping[str, float] | None = None) -> System:
-    """Plant FMU outputs x_d, dx_d, phi, dphi → controller inputs; controller u → plant u."""
-    conns = tuple(Connection.parse(f"{PLANT}.{n} -> {CONTROLLER}.{n}") for n in STATE_NAMES)
-    conns += (Connection.parse(f"{CONTROLLER}.u -> {PLANT}.u"),)
-    return System(instances=(Instance(name=PLANT, fmu=plant_fmu, parameters=dict(plant_parameters or {})),
-                             Instance(name=CONTROLLER, fmu=controller_fmu,
-                                      parameters=dict(controller_parameters or {}))),
-                  connections=conns)
-
-
-def x0_parameters(x0) -> dict[str, float]:
-    """Initial state (4,) → the plant FMU's start parameters."""
-    return {f"{n}0": float(v) for n, v in zip(STATE_NAMES, x0)}
-
-
-def trajectory_columns(data: np.ndarray) -> dict[str, np.ndarray]:
-    """A master log (structured array) → time, x_d, dx_d, phi, dphi, u (+ V, in_box) columns."""
-    cols = {"time": np.asarray(data["time"])}
-    for n in STATE_NAMES:
-        cols[n] = np.asarray(data[f"{PLANT}.{n}"])
-    for n in ("u", "V", "in_box"):
-        key = f"{CONTROLLER}.{n}"
-        if key in data.dtype.names:
-            cols[n] = np.asarray(data[key])
-    return cols
 
 
 def compare(cols: Mapping[str, np.ndarray], ref: reference.Trajectory) -> dict[str, float]:

@@ -6,7 +6,8 @@ import pytest
 
 from ipoc_cosim import reference as R
 from ipoc_cosim.cosim import Master, simulate
-from ipoc_cosim.experiment import closed_loop_system, run_paper, trajectory_columns, x0_parameters
+from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_parameters
+from ipoc_cosim.experiment import run_paper
 from ipoc_cosim.params import PAPER, STATE_NAMES
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
