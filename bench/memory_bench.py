@@ -6,10 +6,15 @@ import subprocess
 import sys
 
 SCRIPT = r"""
-import json, resource, sys
+import json, sys
+
+def hwm_kib():  # VmHWM: this process image's peak RSS (ru_maxrss would include the parent's before exec)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
 from ipoc_cosim.params import PAPER
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+base = hwm_kib()
 if sys.argv[3] == "run":
     from ipoc_cosim.cosim import simulate
     r = simulate(closed_loop_system(sys.argv[1], sys.argv[2], x0_parameters(PAPER.x0)), stop_time=20.0,
@@ -17,7 +22,7 @@ if sys.argv[3] == "run":
     rows, cols = len(r.data), len(r.data.dtype.names)
 else:
     rows = cols = 0
-print(json.dumps({"peak_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "imports_kib": base,
+print(json.dumps({"peak_kib": hwm_kib(), "imports_kib": base,
                   "rows": rows, "columns": cols}))
 """
 
