@@ -19,6 +19,8 @@ No module-level mutable state: everything lives on the instance.
 import ctypes
 import importlib
 import json
+import os
+import sys
 from types import MappingProxyType
 from xml.etree.ElementTree import Element
 
@@ -31,7 +33,19 @@ KERNELS = "ipoc_cosim"
 CONFIG = '{"m0": 1.5, "m1": 0.3, "l": 0.3, "g": 9.81, "x0": [0.0, 0.0, 0.5235987755982988, 0.0], "h_max": 0.001}'
 # --- end of build-time configuration ---
 
-_plant = importlib.import_module(KERNELS + ".plant")
+
+def _import_kernel(name: str):
+    """``KERNELS.<name>``. Another FMU built from the same kernels (same hash, same content) may have imported
+    the package from its own extraction folder, which its importer may have deleted since (fmpy's
+    simulate_fmu does): this FMU's copy then joins the package's search path, ahead of the others."""
+    package = sys.modules.get(KERNELS)
+    own = os.path.join(os.path.dirname(os.path.abspath(__file__)), KERNELS)
+    if package is not None and os.path.isdir(own) and own not in list(getattr(package, "__path__", ())):
+        package.__path__.insert(0, own)
+    return importlib.import_module(KERNELS + "." + name)
+
+
+_plant = _import_kernel("plant")
 
 #: Value references (0-based, registration order) of the Real variables.
 U, X_D, DX_D, PHI, DPHI, M0, M1, L, G, X_D0, DX_D0, PHI0, DPHI0, H_MAX = range(14)

@@ -30,6 +30,8 @@ import ctypes
 import importlib
 import json
 import math
+import os
+import sys
 from xml.etree.ElementTree import Element
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
@@ -41,7 +43,19 @@ KERNELS = "ipoc_cosim"
 CONFIG = "{}"
 # --- end of build-time configuration ---
 
-_pdc = importlib.import_module(KERNELS + ".pdc")
+
+def _import_kernel(name: str):
+    """``KERNELS.<name>``. Another FMU built from the same kernels (same hash, same content) may have imported
+    the package from its own extraction folder, which its importer may have deleted since (fmpy's
+    simulate_fmu does): this FMU's copy then joins the package's search path, ahead of the others."""
+    package = sys.modules.get(KERNELS)
+    own = os.path.join(os.path.dirname(os.path.abspath(__file__)), KERNELS)
+    if package is not None and os.path.isdir(own) and own not in list(getattr(package, "__path__", ())):
+        package.__path__.insert(0, own)
+    return importlib.import_module(KERNELS + "." + name)
+
+
+_pdc = _import_kernel("pdc")
 
 STATE_NAMES = ("x_d", "dx_d", "phi", "dphi")
 PREMISES = ("s1 = 1/(m0 + m1 sin^2 phi)", "s2 = cos phi", "s3 = sin(phi)/phi", "s4 = dphi sin phi")

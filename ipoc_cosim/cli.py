@@ -132,8 +132,8 @@ def _system_from_args(args):
         if not f.exists():
             raise UsageError(f"file not found: {f}")
     sets = _assignments(args.set)
-    if len(files) == 1 and files[0].suffix.lower() in (".json", ".ssp"):
-        system = System.from_json(files[0])
+    if len(files) == 1 and files[0].suffix.lower() in (".json", ".ssp", ".ssd"):
+        system = System.from_file(files[0])
     elif len(files) == 2:
         plant_params = x0_parameters(_floats(args.x0, 4, "--x0")) if args.x0 else {}
         system = closed_loop_system(files[0], files[1], plant_params)
@@ -228,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=cmd_build)
 
     s = sub.add_parser("simulate", help="co-simulate plant + controller FMUs, or a system file")
-    s.add_argument("files", nargs="+", help="PLANT.fmu CONTROLLER.fmu, or SYSTEM.json / SYSTEM.ssp")
+    s.add_argument("files", nargs="+", help="PLANT.fmu CONTROLLER.fmu, or SYSTEM.json / SYSTEM.ssp / SYSTEM.ssd")
     s.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"))
     s.add_argument("--step", type=float, help="communication step (s), default 1e-3")
     s.add_argument("--stop", type=float, help="stop time (s), default 20")
@@ -258,6 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("csv", nargs="+")
     pl.add_argument("--out", "-o", default="results")
     pl.set_defaults(func=cmd_plot)
+
+    from .interop.command import add_parser as add_export_ssp
+    add_export_ssp(sub)
     return p
 
 

@@ -427,12 +427,14 @@ def build_controller_fmu(design: Design, dest_dir: "str | os.PathLike[str]", *, 
 
 
 def build_all(dest_dir: "str | os.PathLike[str]", designs: Mapping[str, Design], *, h_max: float = 1e-3,
-              params: Params | None = None, validate: bool = True) -> dict[str, Path]:
+              params: Params | None = None, validate: bool = True, crosscheck: bool = True) -> dict[str, Path]:
     """Build the plant FMU and one controller FMU per design into dest_dir; write each design's JSON beside it.
 
     Returns {"plant": .../IpocPlant.fmu, <key>: .../<ModelName>.fmu for each key of ``designs``}; the design
     JSON is ``<ModelName>.json``. Model names come from :func:`controller_model_name` and must be distinct.
     The plant's start values default to the first design's plant parameters (else the paper preset).
+    ``crosscheck`` also writes each FMU's cross-check artefacts beside it (``<Model>_ref.opt``,
+    ``<Model>_ref.csv``, ``<Model>_in.csv``; see :mod:`ipoc_cosim.crosscheck`).
     """
     if not designs:
         raise ValueError("designs must contain at least one Design")
@@ -453,6 +455,10 @@ def build_all(dest_dir: "str | os.PathLike[str]", designs: Mapping[str, Design],
     for key, design in designs.items():
         out[key] = build_controller_fmu(design, dest, model_name=names[key], validate=validate)
         design.save(dest / f"{names[key]}.json")
+    if crosscheck:
+        from .crosscheck import write_crosscheck
+
+        write_crosscheck(out, designs, params=params, h_max=h_max)
     return out
 
 

@@ -11,7 +11,7 @@ from ipoc_cosim.cli import build_parser, main
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
-COMMANDS = ("design", "build", "simulate", "run", "validate", "plot")
+COMMANDS = ("design", "build", "simulate", "run", "validate", "plot", "export-ssp")
 
 
 def run_cli(capsys, *argv):
@@ -111,3 +111,17 @@ def test_usage_errors_exit_2(capsys):
 def test_parser_lists_all_commands():
     text = build_parser().format_help()
     assert all(c in text for c in COMMANDS)
+
+
+def test_export_ssp_then_simulate_it(tmp_path, capsys, fmus):
+    plant, ctrl = fmus
+    ssp = tmp_path / "system.ssp"
+    code, out, err = run_cli(capsys, "export-ssp", plant, ctrl, "--out", str(ssp), "--step", "1e-3", "--stop", "0.5",
+                             "--algorithm", "jacobi", "--set", "plant.phi0=0.3")
+    assert code == 0, err
+    csv = tmp_path / "ssp.csv"
+    code, out, err = run_cli(capsys, "simulate", str(ssp), "--csv", str(csv), "--quiet")
+    assert code == 0, err
+    assert "completed: 500 macro steps" in out and "jacobi" in out
+    from ipoc_cosim.plots import read_csv_columns
+    assert read_csv_columns(csv)["plant.phi"][0] == 0.3

@@ -253,6 +253,25 @@ class System:
             raise SystemError_(f"system file {str(path)!r} is not valid JSON: {exc}") from None
         return cls.from_dict(spec, base_dir=path.resolve().parent)
 
+    @classmethod
+    def from_file(cls, path: str | os.PathLike) -> System:
+        """Read a system file by its kind: ``.json`` (:meth:`from_json`), or SSP 1.0 — an ``.ssp``
+        archive, an ``.ssd`` file or a folder holding ``SystemStructure.ssd`` (:func:`ipoc_cosim.cosim.ssp.read_ssp`:
+        instances, connections, parameter bindings, DefaultExperiment, step/algorithm annotation).
+        """
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix == ".json":
+            return cls.from_json(path)
+        if suffix in (".ssp", ".ssd") or path.is_dir():
+            from .ssp import read_ssp
+
+            return read_ssp(path)
+        if not path.exists():
+            raise SystemError_(f"system file {str(path)!r} does not exist")
+        raise SystemError_(f"system file {str(path)!r}: unknown kind {suffix or '(no suffix)'!r}; "
+                           f"use .json, .ssp or .ssd")
+
     def to_json(self, path: str | os.PathLike) -> Path:
         """Write the system file atomically, FMU paths relative to its folder."""
         path = Path(path)

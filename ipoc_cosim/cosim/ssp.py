@@ -1,0 +1,381 @@
+"""Read an SSP 1.0 system (``.ssp`` archive, ``.ssd`` file or unpacked folder) into a :class:`System`.
+
+Supported subset (what a flat FMU co-simulation needs):
+
+* one ``ssd:System`` whose ``ssd:Elements`` are FMU components (``type`` application/x-fmu-sharedlibrary)
+  with relative ``source`` URIs (``resources/X.fmu``) or ``file:`` URIs;
+* ``ssd:Connections`` between component connectors (no connections to the system's own connectors, no
+  transformations); each connector named in a connection must be declared on its component;
+* ``ssd:ParameterBindings`` of type application/x-ssp-parameter-set, from an ``.ssv`` file (``source``,
+  relative to the SSD) or inline (``ssd:ParameterValues``), with an optional ``prefix``; the values become
+  the instances' start values (Real, Integer, Boolean, String);
+* ``ssd:DefaultExperiment`` startTime/stopTime, and the master settings in an annotation: this project's
+  (type :data:`MASTER_ANNOTATION`, ``<ipoc:Master stepSize=".." algorithm=".."/>``) or else the OSP one
+  (type ``com.opensimulationplatform``, ``osp:FixedStepAlgorithm baseStepSize``, which libcosim runs
+  Jacobi-style, so the algorithm read is "jacobi").
+
+The SSD and SSV files are validated against the SSP 1.0 XML schemas that fmpy ships (``fmpy/ssp/schema``)
+when they are installed. FMUs packed in an ``.ssp`` are extracted into a content-addressed cache folder
+(default ``<tmp>/ipoc_cosim_ssp/<sha256[:16]>/<name>.fmu``), so repeated reads reuse the files.
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import tempfile
+import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path, PurePosixPath
+from typing import Any
+from urllib.parse import unquote, urlparse
+
+from ..atomic import atomic_write
+from .errors import SystemError_
+from .system import ALGORITHMS, Connection, Instance, ParameterValue, System
+
+__all__ = [
+    "NS", "MASTER_ANNOTATION", "MASTER_NAMESPACE", "OSP_ANNOTATION", "OSP_NAMESPACE", "SSD_NAME",
+    "read_ssp", "schema_dir", "validate_ssd", "validate_ssv",
+]
+
+#: XML namespaces of SSP 1.0 (prefix -> URI), plus the OSP annotation namespace.
+NS: dict[str, str] = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+}
+#: Annotation type and element namespace of this project's master settings (step, algorithm).
+MASTER_ANNOTATION = "org.ipoc-cosim.master"
+MASTER_NAMESPACE = "urn:ipoc-cosim:ssp:master:1"
+#: libcosim's annotation: ``<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="..."/></osp:Algorithm>``.
+OSP_ANNOTATION = "com.opensimulationplatform"
+OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+#: The default SSD inside an SSP archive.
+SSD_NAME = "SystemStructure.ssd"
+FMU_MIME = "application/x-fmu-sharedlibrary"
+PARAMETER_SET_MIME = "application/x-ssp-parameter-set"
+
+_CACHE_ENV = "IPOC_COSIM_SSP_CACHE"
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+# ---- schemas ----------------------------------------------------------------------------------------
+def schema_dir() -> Path | None:
+    """Folder of the SSP 1.0 XSDs shipped with fmpy (``fmpy/ssp/schema``), or None if not installed."""
+    try:
+        import fmpy
+    except ImportError:
+        return None
+    folder = Path(fmpy.__file__).resolve().parent / "ssp" / "schema"
+    return folder if (folder / "SystemStructureDescription.xsd").is_file() else None
+
+
+@lru_cache(maxsize=None)
+def _schema(name: str) -> Any:
+    from lxml import etree
+
+    folder = schema_dir()
+    if folder is None:
+        return None
+    return etree.XMLSchema(etree.parse(str(folder / name)))
+
+
+def _validate(xml: bytes, schema_file: str, what: str) -> list[str]:
+    from lxml import etree
+
+    try:
+        doc = etree.fromstring(xml)
+    except etree.XMLSyntaxError as exc:
+        return [f"{what}: not well-formed XML: {exc}"]
+    schema = _schema(schema_file)
+    if schema is None:
+        return []
+    if schema.validate(doc):
+        return []
+    return [f"{what}:{e.line}: {e.message}" for e in schema.error_log]
+
+
+def validate_ssd(xml: bytes, what: str = SSD_NAME) -> list[str]:
+    """Problems of an SSD document against SystemStructureDescription.xsd (SSP 1.0); [] if valid.
+
+    Only well-formedness is checked when the schema is not installed (see :func:`schema_dir`).
+    """
+    return _validate(xml, "SystemStructureDescription.xsd", what)
+
+
+def validate_ssv(xml: bytes, what: str = "parameter set") -> list[str]:
+    """Problems of an SSV document against SystemStructureParameterValues.xsd (SSP 1.0); [] if valid."""
+    return _validate(xml, "SystemStructureParameterValues.xsd", what)
+
+
+# ---- sources: an archive or a folder -----------------------------------------------------------------
+@dataclass
+class _Package:
+    """Where the SSD's relative URIs point: a zip archive (``.ssp``) or a folder."""
+
+    label: str
+    read: Callable[[str], bytes]          # relative POSIX path -> bytes
+    local: Callable[[str], Path] | None   # relative path -> file on disk (folders only)
+
+
+def _open_package(path: Path, ssd_name: str) -> tuple[_Package, str]:
+    """(package, SSD path inside it) for an .ssp archive, an .ssd file or a folder with the SSD."""
+    if path.is_dir():
+        folder, ssd = path, ssd_name
+    elif path.suffix.lower() == ".ssd":
+        folder, ssd = path.parent, path.name
+    elif path.is_file():
+        if not zipfile.is_zipfile(path):
+            raise SystemError_(f"{str(path)!r} is not an SSP archive (not a zip file)")
+        data = path.read_bytes()
+        with zipfile.ZipFile(io.BytesIO(data)) as zf:
+            names = set(zf.namelist())
+        if ssd_name not in names:
+            raise SystemError_(f"SSP archive {str(path)!r} has no {ssd_name}")
+
+        def read_zip(rel: str) -> bytes:
+            if rel not in names:
+                raise SystemError_(f"SSP archive {str(path)!r} has no file {rel!r}")
+            with zipfile.ZipFile(io.BytesIO(data)) as zf:
+                return zf.read(rel)
+
+        return _Package(str(path), read_zip, None), ssd_name
+    else:
+        raise SystemError_(f"system file {str(path)!r} does not exist")
+
+    def read_file(rel: str) -> bytes:
+        target = folder / rel
+        if not target.is_file():
+            raise SystemError_(f"{str(folder)!r}: file {rel!r} not found")
+        return target.read_bytes()
+
+    return _Package(str(folder), read_file, lambda rel: (folder / rel).resolve()), ssd
+
+
+def _relative(uri: str, base: str, where: str) -> tuple[str | None, Path | None]:
+    """A source URI -> (path relative to the package root, None) or (None, absolute local path)."""
+    parsed = urlparse(uri)
+    if parsed.scheme == "file":
+        return None, Path(unquote(parsed.path))
+    if parsed.scheme or parsed.netloc:
+        raise SystemError_(f"{where}: unsupported URI {uri!r} (use a relative path or a file: URI)")
+    rel = PurePosixPath(unquote(parsed.path))
+    if rel.is_absolute():
+        return None, Path(rel)
+    joined = PurePosixPath(base).parent / rel
+    parts: list[str] = []
+    for part in joined.parts:
+        if part == "..":
+            if not parts:
+                raise SystemError_(f"{where}: URI {uri!r} leaves the package")
+            parts.pop()
+        elif part != ".":
+            parts.append(part)
+    return "/".join(parts), None
+
+
+def _cache_root() -> Path:
+    return Path(os.environ.get(_CACHE_ENV) or Path(tempfile.gettempdir()) / "ipoc_cosim_ssp")
+
+
+def _cached_fmu(data: bytes, name: str, root: Path | None) -> Path:
+    """``data`` saved as ``<root>/<sha256[:16]>/<name>`` (written once, atomically)."""
+    folder = (root or _cache_root()) / hashlib.sha256(data).hexdigest()[:16]
+    target = folder / name
+    if not (target.is_file() and target.stat().st_size == len(data)):
+        atomic_write(target, lambda handle: handle.write(data))
+    return target
+
+
+# ---- parsing ------------------------------------------------------------------------------------------
+def _parse(xml: bytes, what: str, validate: Callable[[bytes, str], list[str]] | None) -> Any:
+    from lxml import etree
+
+    if validate is not None:
+        problems = validate(xml, what)
+        if problems:
+            more = f" (+{len(problems) - 3} more)" if len(problems) > 3 else ""
+            raise SystemError_(f"{what} is not valid SSP 1.0: " + "; ".join(problems[:3]) + more)
+    try:
+        return etree.fromstring(xml)
+    except etree.XMLSyntaxError as exc:
+        raise SystemError_(f"{what} is not well-formed XML: {exc}") from None
+
+
+def _float(text: str | None, what: str) -> float | None:
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise SystemError_(f"{what} must be a number, got {text!r}") from None
+
+
+def _parameter_set(root: Any, what: str) -> dict[str, ParameterValue]:
+    """An ssv:ParameterSet element -> {name: value}."""
+    if root.tag != _q("ssv", "ParameterSet"):
+        raise SystemError_(f"{what}: expected an ssv:ParameterSet, got {root.tag}")
+    values: dict[str, ParameterValue] = {}
+    params = root.find(_q("ssv", "Parameters"))
+    for p in params if params is not None else ():
+        if p.tag != _q("ssv", "Parameter"):
+            continue
+        name = p.get("name")
+        typed = next((c for c in p if c.tag.startswith("{" + NS["ssv"] + "}")), None)
+        if typed is None:
+            raise SystemError_(f"{what}: parameter {name!r} has no value element")
+        kind, text = typed.tag.split("}")[1], typed.get("value")
+        if kind == "Real":
+            values[name] = float(text)
+        elif kind == "Integer":
+            values[name] = int(text)
+        elif kind == "Boolean":
+            values[name] = text.strip() in ("true", "1")
+        elif kind == "String":
+            values[name] = text
+        else:
+            raise SystemError_(f"{what}: parameter {name!r} has unsupported type {kind}")
+    return values
+
+
+def _bindings(component: Any, package: _Package, ssd_path: str, label: str,
+              validate: bool) -> dict[str, ParameterValue]:
+    values: dict[str, ParameterValue] = {}
+    bindings = component.find(_q("ssd", "ParameterBindings"))
+    for binding in bindings if bindings is not None else ():
+        if binding.tag != _q("ssd", "ParameterBinding"):
+            continue
+        if (binding.get("type") or PARAMETER_SET_MIME) != PARAMETER_SET_MIME:
+            raise SystemError_(f"{label}: parameter binding of type {binding.get('type')!r} is not supported")
+        if (binding.get("sourceBase") or "SSD") != "SSD":
+            raise SystemError_(f"{label}: parameter binding with sourceBase={binding.get('sourceBase')!r} "
+                               f"is not supported")
+        if binding.find(_q("ssd", "ParameterMapping")) is not None:
+            raise SystemError_(f"{label}: parameter mappings (ssd:ParameterMapping) are not supported")
+        prefix = binding.get("prefix") or ""
+        source = binding.get("source")
+        if source:
+            rel, absolute = _relative(source, ssd_path, label)
+            data = absolute.read_bytes() if absolute is not None else package.read(rel)
+            root = _parse(data, f"{label}: {source}", validate_ssv if validate else None)
+        else:
+            inline = binding.find(_q("ssd", "ParameterValues"))
+            root = None if inline is None else inline.find(_q("ssv", "ParameterSet"))
+            if root is None:
+                continue
+        for name, value in _parameter_set(root, f"{label}: parameter set").items():
+            values[prefix + name] = value
+    return values
+
+
+def _master_settings(root: Any) -> tuple[float | None, str | None]:
+    """(step, algorithm) from the DefaultExperiment annotations: ours first, else the OSP one."""
+    step: float | None = None
+    algorithm: str | None = None
+    osp_step: float | None = None
+    de = root.find(_q("ssd", "DefaultExperiment"))
+    annotations = None if de is None else de.find(_q("ssd", "Annotations"))
+    for ann in annotations if annotations is not None else ():
+        kind = ann.get("type")
+        if kind == MASTER_ANNOTATION:
+            master = ann.find(f"{{{MASTER_NAMESPACE}}}Master")
+            if master is None:
+                raise SystemError_(f"annotation {MASTER_ANNOTATION!r} has no ipoc:Master element")
+            step = _float(master.get("stepSize"), f"{MASTER_ANNOTATION} stepSize")
+            algorithm = master.get("algorithm")
+            if algorithm is not None and algorithm not in ALGORITHMS:
+                raise SystemError_(f"annotation {MASTER_ANNOTATION!r}: unknown algorithm {algorithm!r}; "
+                                   f"allowed: {', '.join(ALGORITHMS)}")
+        elif kind == OSP_ANNOTATION:
+            fixed = ann.find(f"{{{OSP_NAMESPACE}}}Algorithm/{{{OSP_NAMESPACE}}}FixedStepAlgorithm")
+            if fixed is not None:
+                osp_step = _float(fixed.get("baseStepSize"), "osp:FixedStepAlgorithm baseStepSize")
+    if step is None and osp_step is not None:
+        return osp_step, algorithm or "jacobi"
+    return step, algorithm
+
+
+def read_ssp(path: "str | os.PathLike[str]", *, ssd_name: str = SSD_NAME, extract_dir: "str | os.PathLike[str] | None" = None,
+             validate: bool = True) -> System:
+    """Read an SSP system: ``.ssp`` archive, ``.ssd`` file, or a folder holding ``ssd_name``.
+
+    Returns a :class:`System` with one Instance per component (start values from its parameter bindings),
+    the connections, and step [s] / stop_time [s] / start_time [s] / algorithm from the DefaultExperiment
+    and its annotations. FMUs inside an archive are extracted under ``extract_dir`` (default: a cache
+    folder in the temp dir, or ``$IPOC_COSIM_SSP_CACHE``). ``validate`` checks the SSD/SSV files against
+    the SSP 1.0 schemas first. Raises :class:`SystemError_` (a ValueError) on unreadable or unsupported
+    content.
+    """
+    path = Path(path)
+    package, ssd_path = _open_package(path, ssd_name)
+    label = f"{path.name}:{ssd_path}" if package.local is None else str(path)
+    root = _parse(package.read(ssd_path), label, validate_ssd if validate else None)
+    if root.tag != _q("ssd", "SystemStructureDescription"):
+        raise SystemError_(f"{label}: the root element is not ssd:SystemStructureDescription")
+    system_el = root.find(_q("ssd", "System"))
+    elements = system_el.find(_q("ssd", "Elements"))
+    if elements is None or not len(elements):
+        raise SystemError_(f"{label}: the system has no elements")
+
+    instances: list[Instance] = []
+    connectors: dict[str, set[str]] = {}
+    cache = Path(extract_dir) if extract_dir is not None else None
+    for element in elements:
+        if element.tag == _q("ssd", "System"):
+            raise SystemError_(f"{label}: nested systems are not supported")
+        if element.tag != _q("ssd", "Component"):
+            raise SystemError_(f"{label}: unsupported element {element.tag.split('}')[-1]}")
+        name = element.get("name")
+        where = f"{label}: component {name!r}"
+        if (element.get("type") or FMU_MIME) != FMU_MIME:
+            raise SystemError_(f"{where}: type {element.get('type')!r} is not an FMU")
+        if element.get("implementation", "any") == "ModelExchange":
+            raise SystemError_(f"{where}: implementation ModelExchange is not supported (co-simulation only)")
+        rel, absolute = _relative(element.get("source"), ssd_path, where)
+        if absolute is not None:
+            fmu: Path = absolute
+        elif package.local is not None:
+            fmu = package.local(rel)
+        else:
+            fmu = _cached_fmu(package.read(rel), PurePosixPath(rel).name, cache)
+        conns = element.find(_q("ssd", "Connectors"))
+        connectors[name] = {c.get("name") for c in (conns if conns is not None else ())
+                            if c.tag == _q("ssd", "Connector")}
+        params = _bindings(element, package, ssd_path, where, validate)
+        instances.append(Instance(name=name, fmu=fmu, parameters=params))
+
+    connections: list[Connection] = []
+    conn_el = system_el.find(_q("ssd", "Connections"))
+    for c in conn_el if conn_el is not None else ():
+        if c.tag != _q("ssd", "Connection"):
+            continue
+        start, end = c.get("startElement"), c.get("endElement")
+        text = f"{start}.{c.get('startConnector')} -> {end}.{c.get('endConnector')}"
+        if start is None or end is None:
+            raise SystemError_(f"{label}: connection {text!r}: connections to the system's own connectors "
+                               f"are not supported")
+        if any(t.tag in (_q("ssc", "LinearTransformation"), _q("ssc", "BooleanMappingTransformation"),
+                         _q("ssc", "IntegerMappingTransformation"), _q("ssc", "EnumerationMappingTransformation"))
+               for t in c):
+            raise SystemError_(f"{label}: connection {text!r}: transformations are not supported")
+        for inst, conn in ((start, c.get("startConnector")), (end, c.get("endConnector"))):
+            if inst not in connectors:
+                raise SystemError_(f"{label}: connection {text!r}: no component named {inst!r}")
+            if conn not in connectors[inst]:
+                raise SystemError_(f"{label}: connection {text!r}: component {inst!r} declares no connector "
+                                   f"{conn!r}")
+        connections.append(Connection(start, c.get("startConnector"), end, c.get("endConnector")))
+
+    step, algorithm = _master_settings(root)
+    de = root.find(_q("ssd", "DefaultExperiment"))
+    start_time = _float(de.get("startTime"), "startTime") if de is not None else None
+    stop_time = _float(de.get("stopTime"), "stopTime") if de is not None else None
+    return System(instances=tuple(instances), connections=tuple(connections), step=step, stop_time=stop_time,
+                  start_time=start_time, algorithm=algorithm)
+

@@ -1,0 +1,401 @@
+"""Export a co-simulation system for other tools: an SSP 1.0 package and an OSP system structure (libcosim).
+
+* :func:`export_ssp` writes ``system.ssp``, a zip holding
+
+  - ``SystemStructure.ssd``: one ``ssd:Component`` per instance (``source="resources/<FMU>.fmu"``) with a
+    typed ``ssd:Connector`` (unit included) for every input and output of its FMU and for every parameter it
+    sets, the ``ssd:Connections``, the ``ssd:Units`` used, and ``ssd:DefaultExperiment`` (startTime, stopTime)
+    with two annotations: this project's master settings (type ``org.ipoc-cosim.master``:
+    ``<ipoc:Master stepSize=".." algorithm=".."/>``) and libcosim's (type ``com.opensimulationplatform``:
+    ``<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize=".."/></osp:Algorithm>``, so libcosim can run the
+    archive as it stands);
+  - ``resources/*.fmu``, and per instance with start values ``resources/<instance>.ssv`` (an
+    ``ssv:ParameterSet``) bound by ``ssd:ParameterBindings``.
+
+  The SSD and SSV documents are validated against the SSP 1.0 schemas fmpy ships before anything is written.
+  :func:`ipoc_cosim.cosim.ssp.read_ssp` (``System.from_file``) reads the archive back.
+* :func:`export_osp` writes ``OspSystemStructure.xml`` (libcosim's own format, version 0.1) with the FMUs
+  beside it: BaseStepSize, StartTime, EndTime, algorithm ``fixedStep``, the simulators with their
+  ``InitialValues`` and one ``VariableConnection`` per connection. libcosim's fixed-step algorithm is Jacobi:
+  a system exported for Gauss–Seidel runs Jacobi there (the file says so in a comment). The document is
+  validated against the OSP schema embedded in libcosimc when libcosimpy is installed.
+
+Real values are written with ``repr`` (shortest round-trip form), so they are read back bit-exact.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import io
+import os
+import re
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .atomic import atomic_write
+from .cosim.errors import SystemError_
+from .cosim.ssp import (MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE, SSD_NAME,
+                        validate_ssd, validate_ssv)
+from .cosim.system import ALGORITHMS, Instance, ParameterValue, System, iter_parameter_items
+
+__all__ = ["OSP_FILE", "export_ssp", "export_osp", "resolve_system", "validate_osp"]
+
+OSP_FILE = "OspSystemStructure.xml"
+OSP_CONFIG_NAMESPACE = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+_TOOL = "ipoc_cosim"
+_SAFE = re.compile(r"[^A-Za-z0-9_.\-]+")
+
+ParameterOverrides = Mapping[str, Mapping[str, ParameterValue]]
+
+
+# ---- the system and its FMUs ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Member:
+    """One instance as exported: its FMU bytes and file name, model description, start values."""
+
+    name: str
+    data: bytes
+    file_name: str
+    md: Any
+    values: dict[str, ParameterValue]
+
+
+def resolve_system(system_or_fmus: Any) -> System:
+    """A System as given, or the closed loop of a (plant FMU, controller FMU) pair
+    (:func:`ipoc_cosim.experiment.closed_loop_system`: instances "plant" and "controller")."""
+    if isinstance(system_or_fmus, System):
+        return system_or_fmus
+    if isinstance(system_or_fmus, (list, tuple)) and len(system_or_fmus) == 2:
+        from .experiment import closed_loop_system
+
+        return closed_loop_system(system_or_fmus[0], system_or_fmus[1])
+    raise SystemError_("export needs a System or a (plant FMU, controller FMU) pair, got "
+                       f"{type(system_or_fmus).__name__}")
+
+
+def _fmu_bytes(inst: Instance) -> bytes:
+    if isinstance(inst.fmu, bytes):
+        return inst.fmu
+    path = Path(inst.fmu)
+    if not path.is_file():
+        raise SystemError_(f"instance {inst.name!r}: FMU file {str(path)!r} does not exist")
+    return path.read_bytes()
+
+
+def _convert(var: Any, value: Any, where: str) -> ParameterValue:
+    """A start value checked against the FMU variable's type."""
+    kind = var.type
+    if kind == "Real" and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if kind in ("Integer", "Enumeration"):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+    if kind == "Boolean":
+        if isinstance(value, bool):
+            return value
+        if value in (0, 1):
+            return bool(value)
+        if isinstance(value, str) and value.strip().lower() in ("true", "false"):
+            return value.strip().lower() == "true"
+    if kind == "String" and isinstance(value, str):
+        return value
+    raise SystemError_(f"{where} is {kind}; cannot set it to {value!r}")
+
+
+def _members(system: System, parameters: ParameterOverrides | None) -> list[_Member]:
+    from fmpy import read_model_description
+
+    overrides: dict[str, dict[str, ParameterValue]] = {}
+    names = [inst.name for inst in system.instances]
+    for inst, var, value in iter_parameter_items(parameters):
+        if inst not in names:
+            raise SystemError_(f"parameter overrides: unknown instance {inst!r}; instances: {', '.join(names)}")
+        overrides.setdefault(inst, {})[var] = value
+    members: list[_Member] = []
+    used: dict[str, bytes] = {}
+    for inst in system.instances:
+        data = _fmu_bytes(inst)
+        try:
+            md = read_model_description(io.BytesIO(data), validate=False)
+        except Exception as exc:  # not an FMU, broken XML
+            raise SystemError_(f"instance {inst.name!r}: cannot read the FMU's modelDescription: {exc}") from None
+        if md.coSimulation is None:
+            raise SystemError_(f"instance {inst.name!r}: the FMU has no co-simulation interface")
+        stem = Path(inst.fmu).stem if not isinstance(inst.fmu, bytes) else md.coSimulation.modelIdentifier
+        file_name = _SAFE.sub("_", stem) + ".fmu"
+        if file_name in used and used[file_name] != data:
+            file_name = _SAFE.sub("_", f"{inst.name}_{stem}") + ".fmu"
+        used[file_name] = data
+        by_name = {v.name: v for v in md.modelVariables}
+        values: dict[str, ParameterValue] = {}
+        for var_name, value in {**inst.parameters, **overrides.get(inst.name, {})}.items():
+            var = by_name.get(var_name)
+            where = f"parameter {inst.name}.{var_name}"
+            if var is None:
+                raise SystemError_(f"{where}: the FMU has no variable {var_name!r}")
+            if var.causality not in ("parameter", "input") or var.variability == "constant":
+                raise SystemError_(f"{where}: {var.causality} ({var.variability}) variables cannot be set")
+            values[var_name] = _convert(var, value, where)
+        members.append(_Member(inst.name, data, file_name, md, values))
+    return members
+
+
+def _check_experiment(step: Any, stop_time: Any, start_time: Any, algorithm: Any) -> tuple[float, float | None, float, str]:
+    import math
+
+    def number(v: Any, what: str) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise SystemError_(f"{what} must be a finite number of seconds, got {v!r}")
+        return float(v)
+
+    if step is None:
+        raise SystemError_("export needs a communication step (argument 'step' or the system's step)")
+    step = number(step, "step")
+    if step <= 0:
+        raise SystemError_(f"step must be > 0 s, got {step!r}")
+    start = number(0.0 if start_time is None else start_time, "start_time")
+    stop = None if stop_time is None else number(stop_time, "stop_time")
+    if stop is not None:
+        from .cosim import count_steps
+
+        count_steps(start, stop, step)  # refuses a step that does not divide the horizon
+    if algorithm not in ALGORITHMS:
+        raise SystemError_(f"unknown algorithm {algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
+    return step, stop, start, algorithm
+
+
+# ---- SSD / SSV ----------------------------------------------------------------------------------------------
+def _xml_value(value: ParameterValue) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _type_tag(value_type: str) -> str:
+    return "Integer" if value_type == "Enumeration" else value_type
+
+
+def _ssv(member: _Member) -> bytes:
+    from lxml import etree
+
+    E = etree.Element
+    root = E(f"{{{NS['ssv']}}}ParameterSet", nsmap={"ssv": NS["ssv"], "ssc": NS["ssc"]},
+             version="1.0", name=member.name, generationTool=_TOOL)
+    params = etree.SubElement(root, f"{{{NS['ssv']}}}Parameters")
+    by_name = {v.name: v for v in member.md.modelVariables}
+    for name, value in member.values.items():
+        p = etree.SubElement(params, f"{{{NS['ssv']}}}Parameter", name=name)
+        var = by_name[name]
+        attrs = {"value": _xml_value(value)}
+        if var.type == "Real" and getattr(var, "unit", None):
+            attrs["unit"] = var.unit
+        etree.SubElement(p, f"{{{NS['ssv']}}}{_type_tag(var.type)}", attrs)
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _unit_element(parent: Any, unit: Any) -> None:
+    from lxml import etree
+
+    u = etree.SubElement(parent, f"{{{NS['ssc']}}}Unit", name=unit.name)
+    attrs: dict[str, str] = {}
+    base = unit.baseUnit
+    if base is not None:
+        for key in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+            v = getattr(base, key, 0)
+            if v:
+                attrs[key] = str(int(v))
+        for key, default in (("factor", 1.0), ("offset", 0.0)):
+            v = getattr(base, key, default)
+            if v != default:
+                attrs[key] = repr(float(v))
+    etree.SubElement(u, f"{{{NS['ssc']}}}BaseUnit", attrs)
+
+
+def _ssd(system: System, members: list[_Member], name: str, step: float, stop: float | None, start: float,
+         algorithm: str) -> bytes:
+    from lxml import etree
+
+    SSD, SSC = NS["ssd"], NS["ssc"]
+    nsmap = {"ssd": SSD, "ssc": SSC, "ssv": NS["ssv"], "osp": OSP_NAMESPACE, "ipoc": MASTER_NAMESPACE}
+    now = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).strftime("%Y-%m-%dT%H:%M:%SZ")
+    root = etree.Element(f"{{{SSD}}}SystemStructureDescription", nsmap=nsmap, version="1.0", name=name,
+                         generationTool=_TOOL, generationDateAndTime=now)
+    sys_el = etree.SubElement(root, f"{{{SSD}}}System", name=name,
+                              description=f"{len(members)} FMU instance(s), {len(system.connections)} connection(s)")
+    elements = etree.SubElement(sys_el, f"{{{SSD}}}Elements")
+    units: dict[str, Any] = {}
+    for m in members:
+        comp = etree.SubElement(elements, f"{{{SSD}}}Component", name=m.name, type="application/x-fmu-sharedlibrary",
+                                source=f"resources/{m.file_name}", implementation="CoSimulation")
+        if m.md.description:
+            comp.set("description", m.md.description)
+        conns = etree.SubElement(comp, f"{{{SSD}}}Connectors")
+        defined = {u.name: u for u in m.md.unitDefinitions}
+        for var in m.md.modelVariables:
+            kind = var.causality if var.causality in ("input", "output") else (
+                "parameter" if var.name in m.values else None)
+            if kind is None:
+                continue
+            c = etree.SubElement(conns, f"{{{SSD}}}Connector", name=var.name, kind=kind)
+            if var.description:
+                c.set("description", var.description)
+            typ = etree.SubElement(c, f"{{{SSC}}}{'Integer' if var.type == 'Enumeration' else var.type}")
+            if var.type == "Real" and getattr(var, "unit", None):
+                typ.set("unit", var.unit)
+                if var.unit in defined:
+                    units.setdefault(var.unit, defined[var.unit])
+        if m.values:
+            pb = etree.SubElement(comp, f"{{{SSD}}}ParameterBindings")
+            etree.SubElement(pb, f"{{{SSD}}}ParameterBinding", type="application/x-ssp-parameter-set",
+                             source=f"resources/{_ssv_name(m)}")
+    if system.connections:
+        conn_el = etree.SubElement(sys_el, f"{{{SSD}}}Connections")
+        for c in system.connections:
+            etree.SubElement(conn_el, f"{{{SSD}}}Connection", startElement=c.source_instance,
+                             startConnector=c.source_variable, endElement=c.target_instance,
+                             endConnector=c.target_variable)
+    if units:
+        units_el = etree.SubElement(root, f"{{{SSD}}}Units")
+        for unit in units.values():
+            _unit_element(units_el, unit)
+    de = etree.SubElement(root, f"{{{SSD}}}DefaultExperiment", startTime=repr(start))
+    if stop is not None:
+        de.set("stopTime", repr(stop))
+    anns = etree.SubElement(de, f"{{{SSD}}}Annotations")
+    ours = etree.SubElement(anns, f"{{{SSC}}}Annotation", type=MASTER_ANNOTATION)
+    etree.SubElement(ours, f"{{{MASTER_NAMESPACE}}}Master", stepSize=repr(step), algorithm=algorithm)
+    osp = etree.SubElement(anns, f"{{{SSC}}}Annotation", type=OSP_ANNOTATION)
+    alg = etree.SubElement(osp, f"{{{OSP_NAMESPACE}}}Algorithm")
+    etree.SubElement(alg, f"{{{OSP_NAMESPACE}}}FixedStepAlgorithm", baseStepSize=repr(step))
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _ssv_name(member: _Member) -> str:
+    return _SAFE.sub("_", member.name) + ".ssv"
+
+
+def export_ssp(system_or_fmus: Any, path: "str | os.PathLike[str]", *, step: float | None = None,
+               stop_time: float | None = None, start_time: float | None = None, algorithm: str | None = None,
+               parameters: ParameterOverrides | None = None, name: str | None = None) -> Path:
+    """Write an SSP 1.0 archive of a system (see the module docstring); returns ``path``.
+
+    system_or_fmus: a :class:`System` or a (plant FMU, controller FMU) pair (see :func:`resolve_system`).
+    step [s], stop_time [s], start_time [s] and algorithm ("gauss-seidel" / "jacobi") default to the system's
+    (start 0, algorithm "gauss-seidel"); a step is required and must divide the horizon. parameters:
+    ``{"instance": {"variable": value}}`` start values over the instances' own. name: the SSD/system name
+    (default: the file stem). The archive is written atomically, after its SSD and SSV documents pass the
+    SSP schemas (a :class:`SystemError_` lists the problems otherwise).
+    """
+    system = resolve_system(system_or_fmus)
+    step_, stop, start, alg = _check_experiment(
+        step if step is not None else system.step, stop_time if stop_time is not None else system.stop_time,
+        start_time if start_time is not None else system.start_time, algorithm or system.algorithm or "gauss-seidel")
+    path = Path(path)
+    members = _members(system, parameters)
+    ssd = _ssd(system, members, name or path.stem or "system", step_, stop, start, alg)
+    problems = validate_ssd(ssd)
+    files: dict[str, bytes] = {SSD_NAME: ssd}
+    for m in members:
+        files.setdefault(f"resources/{m.file_name}", m.data)
+        if m.values:
+            ssv = _ssv(m)
+            problems += validate_ssv(ssv, f"resources/{_ssv_name(m)}")
+            files[f"resources/{_ssv_name(m)}"] = ssv
+    if problems:
+        raise SystemError_("the exported SSP would not be valid SSP 1.0: " + "; ".join(problems[:5]))
+
+    def write(handle: Any) -> None:
+        with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for arcname, data in files.items():
+                info = zipfile.ZipInfo(arcname, date_time=(1980, 1, 1, 0, 0, 0))
+                info.external_attr = 0o100644 << 16
+                zf.writestr(info, data, compress_type=zipfile.ZIP_STORED if arcname.endswith(".fmu")
+                            else zipfile.ZIP_DEFLATED)
+
+    return atomic_write(path, write)
+
+
+# ---- OSP system structure ---------------------------------------------------------------------------------
+def export_osp(system_or_fmus: Any, directory: "str | os.PathLike[str]", *, step: float | None = None,
+               stop_time: float | None = None, start_time: float | None = None, algorithm: str | None = None,
+               parameters: ParameterOverrides | None = None) -> Path:
+    """Write ``directory/OspSystemStructure.xml`` and the FMUs beside it (libcosim's configuration format).
+
+    Arguments as for :func:`export_ssp`. Returns the XML file's path. The XML is validated against the OSP
+    schema embedded in libcosimc if libcosimpy is installed (:func:`ipoc_cosim.interop.libcosim.osp_schema`),
+    else parsed back.
+    """
+    from lxml import etree
+
+    system = resolve_system(system_or_fmus)
+    step_, stop, start, alg = _check_experiment(
+        step if step is not None else system.step, stop_time if stop_time is not None else system.stop_time,
+        start_time if start_time is not None else system.start_time, algorithm or system.algorithm or "gauss-seidel")
+    members = _members(system, parameters)
+    N = OSP_CONFIG_NAMESPACE
+    root = etree.Element(f"{{{N}}}OspSystemStructure", nsmap={None: N}, version="0.1")
+    if alg != "jacobi":
+        root.append(etree.Comment(f" exported from a {alg} system: libcosim's fixedStep algorithm steps every "
+                                  f"simulator on the previous step's values (Jacobi) "))
+    etree.SubElement(root, f"{{{N}}}StartTime").text = repr(start)
+    if stop is not None:
+        etree.SubElement(root, f"{{{N}}}EndTime").text = repr(stop)
+    etree.SubElement(root, f"{{{N}}}BaseStepSize").text = repr(step_)
+    etree.SubElement(root, f"{{{N}}}Algorithm").text = "fixedStep"
+    sims = etree.SubElement(root, f"{{{N}}}Simulators")
+    for m in members:
+        sim = etree.SubElement(sims, f"{{{N}}}Simulator", name=m.name, source=m.file_name, stepSize=repr(step_))
+        if m.values:
+            ivs = etree.SubElement(sim, f"{{{N}}}InitialValues")
+            by_name = {v.name: v for v in m.md.modelVariables}
+            for var_name, value in m.values.items():
+                iv = etree.SubElement(ivs, f"{{{N}}}InitialValue", variable=var_name)
+                etree.SubElement(iv, f"{{{N}}}{_type_tag(by_name[var_name].type)}", value=_xml_value(value))
+    if system.connections:
+        conns = etree.SubElement(root, f"{{{N}}}Connections")
+        for c in system.connections:
+            vc = etree.SubElement(conns, f"{{{N}}}VariableConnection")
+            etree.SubElement(vc, f"{{{N}}}Variable", simulator=c.source_instance, name=c.source_variable)
+            etree.SubElement(vc, f"{{{N}}}Variable", simulator=c.target_instance, name=c.target_variable)
+    xml = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    problems = validate_osp(xml)
+    if problems:
+        raise SystemError_(f"the exported {OSP_FILE} would not be valid: " + "; ".join(problems[:5]))
+    folder = Path(directory)
+    for m in members:
+        target = folder / m.file_name
+        if not (target.is_file() and target.read_bytes() == m.data):
+            atomic_write(target, lambda handle, data=m.data: handle.write(data))
+    return atomic_write(folder / OSP_FILE, lambda handle: handle.write(xml))
+
+
+def validate_osp(xml: bytes) -> list[str]:
+    """Problems of an OspSystemStructure document against libcosim's embedded schema; [] if valid.
+
+    Without libcosimpy only well-formedness and the root element are checked.
+    """
+    from lxml import etree
+
+    try:
+        doc = etree.fromstring(xml)
+    except etree.XMLSyntaxError as exc:
+        return [f"{OSP_FILE}: not well-formed XML: {exc}"]
+    if doc.tag != f"{{{OSP_CONFIG_NAMESPACE}}}OspSystemStructure":
+        return [f"{OSP_FILE}: the root element is {doc.tag}, expected OspSystemStructure"]
+    try:
+        from .interop.libcosim import osp_schema
+        schema_text = osp_schema()
+    except ImportError:
+        schema_text = None
+    if schema_text is None:
+        return []
+    schema = etree.XMLSchema(etree.fromstring(schema_text))
+    if schema.validate(doc):
+        return []
+    return [f"{OSP_FILE}:{e.line}: {e.message}" for e in schema.error_log]

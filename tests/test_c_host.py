@@ -1,0 +1,98 @@
+"""A non-Python FMI host: tests/c_host/fmu_host.c, compiled with the system C compiler, loads a controller FMU's
+binary with libpython preloaded (RTLD_GLOBAL), sets states through fmi2SetReal and reads u through fmi2GetReal.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from ipoc_cosim.interop.native import embedding_environment, libpython_path
+from ipoc_cosim.pdc import pdc
+
+pytest_plugins = ("fmu_fixtures",)  # built_fmus
+
+SOURCE = Path(__file__).resolve().parent / "c_host" / "fmu_host.c"
+STATES = np.array([
+    [0.0, 0.0, np.pi / 6, 0.0],
+    [0.1, -0.2, 0.3, 0.4],
+    [-1.5, 2.0, -0.9, 5.5],          # near the box edge (|phi| <= pi/3, |dphi| <= 6)
+    [0.0, 0.0, 0.0, 0.0],
+    [2.0, -3.0, 1.2, -7.0],          # outside the box: premises clipped
+    [1e-9, -1e-9, 1e-7, -1e-7],
+    [0.35, 0.0, -0.05, 0.8],
+])
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory) -> Path:
+    if sys.platform != "linux":
+        pytest.skip("the C host loads binaries/linux64 with dlopen: Linux only")
+    compiler = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+    if compiler is None:
+        pytest.skip("no C compiler (cc, gcc or clang) on PATH")
+    headers = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (headers / "fmi2FunctionTypes.h").is_file():
+        pytest.skip("fmpy's FMI 2.0 headers (fmpy/c-code) are not installed")
+    exe = tmp_path_factory.mktemp("c_host") / "fmu_host"
+    proc = subprocess.run([compiler, "-std=c99", "-O1", "-Wall", "-Wextra", "-o", str(exe), str(SOURCE),
+                           f"-I{headers}", "-ldl"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return exe
+
+
+@pytest.fixture(scope="module")
+def environment():
+    env = embedding_environment()
+    if env.libpython is None:
+        pytest.skip("this Python has no shared libpython (built without --enable-shared): it cannot be "
+                    "embedded by a non-Python host")
+    return env
+
+
+def _run(host: Path, env, fmu: Path, folder: Path, states) -> subprocess.CompletedProcess:
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(folder)
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    lib = folder / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    args = [str(host), str(env.libpython), str(lib), (folder / "resources").resolve().as_uri(), md.guid,
+            *(str(vr[n]) for n in ("x_d", "dx_d", "phi", "dphi", "u"))]
+    args += [repr(float(v)) for row in states for v in row]
+    # a clean environment: only what the README says a non-Python importer needs (plus PATH)
+    child_env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), **env.env()}
+    return subprocess.run(args, capture_output=True, text=True, timeout=120, env=child_env, cwd=folder)
+
+
+def test_environment_description(environment):
+    text = environment.describe()
+    assert str(environment.libpython) in text and "PYTHONHOME=" in text and "PYTHONPATH=" in text
+    assert environment.libpython == libpython_path() and environment.libpython.is_file()
+    assert any((p / "numpy").is_dir() for p in environment.python_path)
+
+
+@pytest.mark.parametrize("key", ["theorem2", "theorem1", "lqr"])
+def test_c_host_reads_the_pdc_law(host, environment, built_fmus, designs, key, tmp_path):
+    proc = _run(host, environment, built_fmus[key], tmp_path / "fmu", STATES)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = [line.split() for line in proc.stdout.splitlines() if line.startswith("u ")]
+    assert len(rows) == len(STATES)
+    got = np.array([[float(v) for v in r[1:]] for r in rows])
+    assert np.array_equal(got[:, :4], STATES)          # the states went through unchanged
+    d = designs[key]
+    expected = pdc(d.K, d.bounds, d.params.m0, d.params.m1, STATES)
+    assert np.max(np.abs(got[:, 4] - expected)) <= 1e-12
+
+
+def test_c_host_gets_an_error_status_for_a_bad_input(host, environment, built_fmus, tmp_path):
+    proc = _run(host, environment, built_fmus["theorem2"], tmp_path / "fmu", [[0.0, 0.0, float("nan"), 0.0]])
+    assert proc.returncode == 1                         # an FMI error status, not a crash
+    assert "fmi2SetReal returned status" in proc.stderr and "must be finite" in proc.stderr
