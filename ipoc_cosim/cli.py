@@ -260,7 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.set_defaults(func=cmd_plot)
 
     from .interop.command import add_parser as add_export_ssp
+    from .sweep.command import add_parser as add_sweep_parser
     add_export_ssp(sub)
+    add_sweep_parser(sub)
     return p
 
 

@@ -11,7 +11,7 @@ from ipoc_cosim.cli import build_parser, main
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
-COMMANDS = ("design", "build", "simulate", "run", "validate", "plot", "export-ssp")
+COMMANDS = ("design", "build", "simulate", "run", "validate", "plot", "export-ssp", "sweep")
 
 
 def run_cli(capsys, *argv):

@@ -43,7 +43,7 @@ UNITS: dict[str, str] = {"phi0": "rad", "dphi0": "rad/s", "x_d0": "m", "dx_d0": 
 ENGINES: tuple[str, ...] = ("fmu", "reference")
 ALGORITHMS: tuple[str, ...] = ("gauss-seidel", "jacobi")
 #: Largest number of points a sweep may have (all controllers together).
-MAX_POINTS = 10_000_000
+MAX_POINTS = 1_000_000
 _SANITY = 100.0     # |dphi0| (rad/s), |dx_d0| (m/s)
 _PARAM_MAX = 1000.0  # m0, m1 (kg), l (m)
 

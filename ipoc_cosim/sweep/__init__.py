@@ -1,0 +1,44 @@
+"""Sweeps: many closed-loop runs over initial states and plant parameters, serially or on Dask.
+
+::
+
+    from ipoc_cosim.paper import paper_designs
+    from ipoc_cosim.sweep import SweepSettings, SweepSpec, run_sweep
+
+    spec = SweepSpec.from_text({"phi0": "-pi/3:pi/3:15", "dphi0": "-6:6:15", "x_d0": 0, "dx_d0": 0,
+                                "m0": 1.5, "m1": 0.3, "l": 0.3})
+    report = run_sweep(spec, paper_designs(), "results/sweep", settings=SweepSettings(stop=10.0))
+    report.table()["stabilised"]
+
+Modules: :mod:`.spec` (axes, sample, settings, validation), :mod:`.evaluate` (one point, classification,
+the per-worker Master cache), :mod:`.runner` (serial / Dask execution, resume), :mod:`.store` (files),
+:mod:`.figures` (heat maps), :mod:`.command` (the ``ipoc-cosim sweep`` subcommand).
+"""
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# Names are imported on first use (PEP 562), so that ``ipoc_cosim.sweep.command`` (imported when the CLI
+# builds its parser) does not load the co-simulation master and fmpy.
+_EXPORTS: dict[str, str] = {
+    **dict.fromkeys(("PHI_DIVERGED", "STATUSES", "Job", "classify", "clear_cache", "run_batch"), "evaluate"),
+    **dict.fromkeys(("SweepReport", "auto_batch_size", "design_fingerprint", "local_cluster", "run_sweep",
+                     "sweep_key"), "runner"),
+    **dict.fromkeys(("AXES", "Axis", "SweepSettings", "SweepSpec", "parse_axis"), "spec"),
+    **dict.fromkeys(("COLUMN_NAMES", "COLUMNS", "NUMERIC_COLUMNS", "Store", "read_results"), "store"),
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

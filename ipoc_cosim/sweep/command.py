@@ -1,0 +1,130 @@
+"""The ``ipoc-cosim sweep`` subcommand: :func:`add_parser` adds it to an argparse subparsers object,
+:func:`cmd_sweep` runs it (bad input raises a one-line ValueError; the CLI maps it to exit code 2)."""
+from __future__ import annotations
+
+import argparse
+import functools
+from pathlib import Path
+from typing import Any
+
+from .spec import ALGORITHMS, ENGINES
+
+DEFAULT_AXES: dict[str, str] = {"phi0": "-pi/3:pi/3:15", "dphi0": "-6:6:15", "x_d0": "0", "dx_d0": "0"}
+PAPER_CONTROLLERS = ("theorem1", "theorem2", "lqr")
+
+_EPILOG = """\
+axes: a value '0.3', a list '0.8,1.0,1.2', a grid range 'LO:HI:N' (N values, ends included) or, with
+--random, a uniform range 'LO:HI'; numbers may use pi. A value starting with '-' needs '=':
+--phi0=-pi/3:pi/3:15. Every controller runs on the same points; the plant gets each point's m0, m1, l
+while the controllers keep their design model.
+
+per point: status ok / diverged (non-finite state or |phi| > pi/2 at some communication point) /
+fmu_error; stabilised (ok and max|x(stop)| <= --tol); peak |x_d| vs --track-limit, peak |u|, settling
+times of x_d and phi, left_box, V0 = x0'Qx0. Output in --out: sweep_results.csv (+ .parquet with pyarrow),
+sweep_settings.json, sweep_journal.csv (finished points; rerunning the same command resumes) and
+sweep_heatmap.png (a panel per controller over (phi0, dphi0) with each certified ellipsoid x'Qx <= 1).
+"""
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``sweep`` subcommand (``func`` = :func:`cmd_sweep`) to ``subparsers``; returns its parser."""
+    p = subparsers.add_parser(
+        "sweep", help="grid / random sweep over initial states and plant parameters, serial or on Dask",
+        description="Sweep controllers over initial states (phi0, dphi0, x_d0, dx_d0) and plant parameters "
+                    "(m0, m1, l: mismatch with the design model): region-of-attraction and robustness maps.",
+        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    a = p.add_argument_group("points")
+    a.add_argument("--phi0", default=DEFAULT_AXES["phi0"], help="initial angle (rad), default -pi/3:pi/3:15")
+    a.add_argument("--dphi0", default=DEFAULT_AXES["dphi0"], help="initial angular velocity (rad/s), default -6:6:15")
+    a.add_argument("--x-d0", dest="x_d0", default=DEFAULT_AXES["x_d0"], help="initial cart position (m), default 0")
+    a.add_argument("--dx-d0", dest="dx_d0", default=DEFAULT_AXES["dx_d0"], help="initial cart velocity (m/s), default 0")
+    for k, unit in (("m0", "kg"), ("m1", "kg"), ("l", "m")):
+        a.add_argument(f"--{k}", help=f"plant {k} ({unit}); default: the design model's")
+    a.add_argument("--random", type=int, metavar="N", help="N random points (axes 'LO:HI' uniform) instead of a grid")
+    a.add_argument("--seed", type=int, default=0, help="seed of the random sample (default 0)")
+    c = p.add_argument_group("controllers")
+    c.add_argument("--controllers", default=",".join(PAPER_CONTROLLERS),
+                   help="paper designs to sweep, comma-separated (default theorem1,theorem2,lqr)")
+    c.add_argument("--design", action="append", metavar="FILE",
+                   help="Design JSON (repeatable; named by the file stem) instead of the paper designs")
+    c.add_argument("--model", choices=("exact", "paper"), default="exact",
+                   help="T–S model variant of the paper designs (default exact)")
+    r = p.add_argument_group("simulation and judgement")
+    r.add_argument("--engine", choices=ENGINES, default="fmu",
+                   help="fmu: co-simulate the FMUs (default); reference: the sampled-data reference ODE")
+    r.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
+    r.add_argument("--stop", type=float, default=10.0, help="horizon per point (s), default 10")
+    r.add_argument("--step", type=float, default=1e-3, help="communication step (s), default 1e-3")
+    r.add_argument("--tol", type=float, default=0.05, help="stabilised: max|x(stop)| <= tol (default 0.05)")
+    r.add_argument("--track-limit", type=float, default=1.0, help="track limit on |x_d| (m), default 1")
+    r.add_argument("--band", type=float, default=0.02, help="settling band, relative to the peak (default 0.02)")
+    e = p.add_argument_group("execution and output")
+    e.add_argument("--out", "-o", default="results/sweep", help="output folder (default results/sweep)")
+    e.add_argument("--serial", action="store_true", help="no Dask: evaluate in this process")
+    e.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    e.add_argument("--workers", type=int, help="local cluster workers (processes), default os.cpu_count()")
+    e.add_argument("--batch-size", type=int, help="points per task (default: about 8 batches per worker, <= 32)")
+    e.add_argument("--limit", type=int, metavar="N", help="compute at most N pending points, then stop (resumable)")
+    e.add_argument("--fresh", action="store_true", help="discard a previous sweep in --out")
+    e.add_argument("--color", choices=("outcome", "settle_phi", "settle_xd"), default="outcome",
+                   help="heat-map colour (default outcome)")
+    e.add_argument("--no-figure", action="store_true", help="do not draw the heat map")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+    return p
+
+
+def _designs(args: argparse.Namespace) -> dict[str, Any]:
+    from ..design import Design
+
+    if args.design:
+        designs: dict[str, Design] = {}
+        for f in args.design:
+            path = Path(f)
+            if not path.is_file():
+                raise ValueError(f"--design: file not found: {path}")
+            if path.stem in designs:
+                raise ValueError(f"--design: two design files are named {path.stem!r}")
+            designs[path.stem] = Design.load(path)
+        return designs
+    wanted = [c.strip() for c in str(args.controllers).split(",") if c.strip()]
+    unknown = [c for c in wanted if c not in PAPER_CONTROLLERS]
+    if not wanted or unknown:
+        raise ValueError(f"--controllers: unknown controller {unknown[0] if unknown else ''!r}; "
+                         f"allowed: {', '.join(PAPER_CONTROLLERS)} (or --design FILE)")
+    if len(set(wanted)) != len(wanted):
+        raise ValueError(f"--controllers: {args.controllers!r} lists a controller twice")
+    all_designs = _paper_designs(args.model)
+    return {c: all_designs[c] for c in wanted}
+
+
+@functools.lru_cache(maxsize=2)
+def _paper_designs(variant: str) -> dict[str, Any]:
+    """The paper's designs, solved once per process and variant (Designs are immutable)."""
+    from ..paper import paper_designs
+
+    return paper_designs(variant)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run ``ipoc-cosim sweep``; prints a summary. Returns 0 (also when --limit leaves points pending)."""
+    from .runner import run_sweep
+    from .spec import SweepSettings, SweepSpec
+
+    designs = _designs(args)
+    first = next(iter(designs.values())).params
+    texts = {"phi0": args.phi0, "dphi0": args.dphi0, "x_d0": args.x_d0, "dx_d0": args.dx_d0,
+             "m0": args.m0 if args.m0 is not None else repr(first.m0),
+             "m1": args.m1 if args.m1 is not None else repr(first.m1),
+             "l": args.l if args.l is not None else repr(first.l)}
+    spec = SweepSpec.from_text(texts, samples=args.random, seed=args.seed)
+    settings = SweepSettings(engine=args.engine, stop=args.stop, step=args.step, algorithm=args.algorithm,
+                             tol=args.tol, track_limit=args.track_limit, band=args.band, g=first.g)
+    report = run_sweep(spec, designs, args.out, settings=settings, serial=args.serial, scheduler=args.scheduler,
+                       workers=args.workers, batch_size=args.batch_size, limit=args.limit, fresh=args.fresh,
+                       progress=False if args.quiet else None, figure=not args.no_figure, color=args.color)
+    for line in report.summary():
+        print(line)
+    if not report.complete:
+        print(f"{report.remaining} point(s) pending: rerun the same command to continue")
+    return 0

@@ -1,0 +1,327 @@
+"""The sweep's files in its output folder, and how they are kept consistent when a sweep is interrupted.
+
+* ``sweep_settings.json`` — the settings that determine the results (``key``: axes and sample, run
+  settings, the controllers' design fingerprints) and informational extras (``info``). Written
+  atomically when a sweep starts in an empty folder; a later run with a different ``key`` is refused.
+* ``sweep_journal.csv`` — the store of finished points. One line per point: the CSV row followed by
+  ``,<crc32 of the row's text as 8 hex digits>``; the first line is the header, also checksummed. A batch
+  is appended with a single ``write`` on an ``O_APPEND`` descriptor followed by ``fsync``; lines whose
+  checksum fails (a write torn by a crash) are dropped on load and the journal is rewritten atomically
+  without them before anything new is appended, so their points are simply computed again.
+* ``sweep_results.csv`` — the table of every finished point sorted by ``point_id``, plain CSV with a
+  header (written atomically at the end of every run, also an interrupted one); ``sweep_results.parquet``
+  the same when pyarrow is importable.
+
+Values are written so that reading them back gives the same numbers: floats with ``repr`` (shortest
+round trip, ``inf``/``nan`` included), booleans ``True``/``False``.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import zlib
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from ..atomic import atomic_write, atomic_write_text
+from .spec import AXES
+
+FORMAT = "ipoc-cosim-sweep/1"
+SETTINGS_FILE = "sweep_settings.json"
+JOURNAL_FILE = "sweep_journal.csv"
+RESULTS_CSV = "sweep_results.csv"
+RESULTS_PARQUET = "sweep_results.parquet"
+FIGURE_FILE = "sweep_heatmap.png"
+LOCK_FILE = ".sweep.lock"
+#: Files that belong to a sweep (removed by ``fresh``).
+SWEEP_FILES: tuple[str, ...] = (SETTINGS_FILE, JOURNAL_FILE, RESULTS_CSV, RESULTS_PARQUET, FIGURE_FILE)
+
+#: (name, type) of every result column, in table order; types: int, str, float, bool.
+COLUMNS: tuple[tuple[str, str], ...] = (
+    ("point_id", "int"), ("controller", "str"),
+    *((a, "float") for a in AXES),
+    ("status", "str"), ("stabilised", "bool"), ("final_norm", "float"),
+    ("peak_xd", "float"), ("exceeds_track", "bool"), ("peak_u", "float"), ("peak_phi", "float"),
+    ("peak_dphi", "float"), ("settle_xd", "float"), ("settle_phi", "float"), ("left_box", "bool"),
+    ("t_diverged", "float"), ("V0", "float"), ("message", "str"),
+)
+COLUMN_NAMES: tuple[str, ...] = tuple(n for n, _ in COLUMNS)
+_TYPES = dict(COLUMNS)
+#: The columns compared between runs (everything but the free-text message).
+NUMERIC_COLUMNS: tuple[str, ...] = tuple(n for n, t in COLUMNS if t in ("int", "float", "bool"))
+
+
+# ---- values -----------------------------------------------------------------------------------------
+def _format(kind: str, value: Any) -> str:
+    if kind == "float":
+        return repr(float(value))
+    if kind == "bool":
+        return "True" if value else "False"
+    if kind == "int":
+        return str(int(value))
+    return str(value)
+
+
+def _parse(kind: str, text: str) -> Any:
+    if kind == "float":
+        return float(text)
+    if kind == "bool":
+        if text not in ("True", "False"):
+            raise ValueError(f"not a boolean: {text!r}")
+        return text == "True"
+    if kind == "int":
+        return int(text)
+    return text
+
+
+def _csv_line(fields: Sequence[str]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="").writerow(fields)
+    return buf.getvalue()
+
+
+def _checked(body: str) -> str:
+    return f"{body},{zlib.crc32(body.encode('utf-8')):08x}\n"
+
+
+def format_row(row: Mapping[str, Any]) -> list[str]:
+    """A result row (column → value) as CSV fields; every column of :data:`COLUMNS` is required."""
+    missing = [n for n in COLUMN_NAMES if n not in row]
+    if missing:
+        raise ValueError(f"result row lacks the column(s) {', '.join(missing)}")
+    return [_format(kind, row[name]) for name, kind in COLUMNS]
+
+
+def parse_row(fields: Sequence[str]) -> dict[str, Any]:
+    """CSV fields (in :data:`COLUMNS` order) → a result row."""
+    if len(fields) != len(COLUMNS):
+        raise ValueError(f"expected {len(COLUMNS)} fields, got {len(fields)}")
+    return {name: _parse(kind, text) for (name, kind), text in zip(COLUMNS, fields)}
+
+
+def columns(rows: Iterable[Mapping[str, Any]]) -> dict[str, np.ndarray]:
+    """Rows → column name → array (int64, float64, bool, or object for strings)."""
+    rows = list(rows)
+    dtype = {"int": np.int64, "float": np.float64, "bool": np.bool_, "str": object}
+    return {name: np.array([r[name] for r in rows], dtype=dtype[kind]) for name, kind in COLUMNS}
+
+
+# ---- result tables ----------------------------------------------------------------------------------
+def results_csv_text(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The results table as CSV text (header + rows in the given order)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMN_NAMES)
+    for r in rows:
+        w.writerow(format_row(r))
+    return buf.getvalue()
+
+
+def read_results(path: "str | os.PathLike[str]") -> dict[str, np.ndarray]:
+    """Read ``sweep_results.csv`` → column name → array (see :func:`columns`)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"sweep results not found: {path}")
+    with path.open(newline="", encoding="utf-8") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None or tuple(header) != COLUMN_NAMES:
+            raise ValueError(f"{path} is not a sweep results table (unexpected header)")
+        return columns(parse_row(fields) for fields in reader)
+
+
+def write_parquet(path: Path, rows: Sequence[Mapping[str, Any]]) -> Path | None:
+    """Write the table as Parquet (atomically) when pyarrow is importable; None otherwise."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return None
+    types = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "str": pa.string()}
+    table = pa.table({name: pa.array([r[name] for r in rows], type=types[kind]) for name, kind in COLUMNS})
+    return atomic_write(path, lambda handle: pq.write_table(table, handle))
+
+
+# ---- settings ---------------------------------------------------------------------------------------
+def _normalise(obj: Any) -> Any:
+    """JSON round trip (tuples → lists); floats keep their exact value."""
+    return json.loads(json.dumps(obj, allow_nan=True))
+
+
+def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
+    if isinstance(old, dict) and isinstance(new, dict):
+        out: list[str] = []
+        for k in sorted(set(old) | set(new), key=str):
+            out += _differences(old.get(k), new.get(k), f"{prefix}.{k}" if prefix else str(k))
+        return out
+    same = old == new or (isinstance(old, float) and isinstance(new, float) and math.isnan(old) and math.isnan(new))
+    return [] if same else [prefix or "settings"]
+
+
+# ---- the store --------------------------------------------------------------------------------------
+def _lock(path: Path) -> Any:
+    """An exclusive, non-blocking lock on ``path`` (POSIX flock; none elsewhere), held until closed."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    handle = open(path, "a")  # noqa: SIM115 — held open while the lock is needed
+    try:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        raise ValueError(f"another sweep is running in {path.parent} (it holds {path.name})") from None
+    return handle
+
+
+class Store:
+    """The output folder of one sweep: its settings, the journal of finished points and the tables.
+
+    Args:
+        out_dir: the folder (created if missing).
+        key: the settings that determine the results (JSON-serialisable); compared with an existing
+            ``sweep_settings.json``.
+        info: informational settings saved beside ``key`` (not compared).
+        fresh: delete a previous sweep's files in ``out_dir`` first.
+
+    The store holds an exclusive lock on ``out_dir/.sweep.lock`` until :meth:`close` (two runs never append
+    to one journal at the same time).
+
+    Raises ValueError (one line) when ``out_dir`` holds a sweep with a different key, or a journal that
+    does not belong to this program version.
+    """
+
+    def __init__(self, out_dir: "str | os.PathLike[str]", key: Mapping[str, Any],
+                 info: Mapping[str, Any] | None = None, fresh: bool = False) -> None:
+        self.out = Path(out_dir)
+        if self.out.exists() and not self.out.is_dir():
+            raise ValueError(f"--out {self.out} exists and is not a folder")
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.key = _normalise(dict(key))
+        self.dropped = 0
+        self._lock = _lock(self.out / LOCK_FILE)
+        try:
+            self._open(info, fresh)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, info: Mapping[str, Any] | None, fresh: bool) -> None:
+        if fresh:
+            for name in SWEEP_FILES:
+                (self.out / name).unlink(missing_ok=True)
+        self._check_settings(info or {})
+        self.rows: dict[int, dict[str, Any]] = {}
+        self._load_journal()
+
+    def close(self) -> None:
+        """Release the folder's lock (another run may then use it)."""
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
+    def __enter__(self) -> "Store":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def settings_path(self) -> Path:
+        return self.out / SETTINGS_FILE
+
+    @property
+    def journal_path(self) -> Path:
+        return self.out / JOURNAL_FILE
+
+    def _check_settings(self, info: Mapping[str, Any]) -> None:
+        path = self.settings_path
+        if path.exists():
+            try:
+                saved = json.loads(path.read_text(encoding="utf-8"))
+            except (OSError, json.JSONDecodeError) as exc:
+                raise ValueError(f"{path} is unreadable ({exc}); rerun with --fresh to start over") from None
+            if not isinstance(saved, dict) or saved.get("format") != FORMAT or "key" not in saved:
+                raise ValueError(f"{path} is not a {FORMAT} settings file; rerun with --fresh to start over")
+            diffs = _differences(saved["key"], self.key)
+            if diffs:
+                shown = ", ".join(diffs[:5]) + (f" and {len(diffs) - 5} more" if len(diffs) > 5 else "")
+                raise ValueError(f"{self.out} holds a sweep with different settings ({shown}); rerun with "
+                                 f"--fresh to discard it, or choose another --out")
+            return
+        if self.journal_path.exists():
+            raise ValueError(f"{self.journal_path} exists without {SETTINGS_FILE}; rerun with --fresh to start over")
+        doc = {"format": FORMAT, "key": self.key, "info": _normalise(dict(info))}
+        atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
+
+    def _load_journal(self) -> None:
+        path = self.journal_path
+        header = _checked(_csv_line(COLUMN_NAMES))
+        if not path.exists():
+            atomic_write_text(path, header)
+            return
+        text = path.read_text(encoding="utf-8", errors="replace")
+        complete, _, tail = text.rpartition("\n")  # tail: a last line without its newline (a torn write)
+        lines = complete.split("\n") if "\n" in text else []
+        if not lines or lines[0] + "\n" != header:
+            raise ValueError(f"{path} does not hold this program's result columns; rerun with --fresh to start over")
+        good = [header]
+        for line in lines[1:]:
+            row = self._parse_line(line)
+            if row is None or row["point_id"] in self.rows:
+                self.dropped += 1
+                continue
+            self.rows[row["point_id"]] = row
+            good.append(line + "\n")
+        if tail:
+            self.dropped += 1
+        if self.dropped:
+            atomic_write_text(path, "".join(good))
+
+    @staticmethod
+    def _parse_line(line: str) -> dict[str, Any] | None:
+        body, sep, crc = line.rpartition(",")
+        if not sep or len(crc) != 8:
+            return None
+        try:
+            if zlib.crc32(body.encode("utf-8")) != int(crc, 16):
+                return None
+            fields = next(csv.reader([body]))
+            return parse_row(fields)
+        except (ValueError, StopIteration, csv.Error):
+            return None
+
+    def append(self, rows: Sequence[Mapping[str, Any]]) -> None:
+        """Append a finished batch to the journal (one write + fsync) and remember its rows."""
+        if not rows:
+            return
+        data = "".join(_checked(_csv_line(format_row(r))) for r in rows).encode("utf-8")
+        fd = os.open(self.journal_path, os.O_WRONLY | os.O_APPEND)
+        try:
+            view = memoryview(data)
+            while view:
+                n = os.write(fd, view)
+                view = view[n:]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        for r in rows:
+            self.rows[int(r["point_id"])] = dict(r)
+
+    def sorted_rows(self) -> list[dict[str, Any]]:
+        """Every finished point, by point_id."""
+        return [self.rows[k] for k in sorted(self.rows)]
+
+    def write_tables(self) -> dict[str, Path]:
+        """Write ``sweep_results.csv`` (and ``.parquet`` if pyarrow is present) atomically."""
+        rows = self.sorted_rows()
+        files = {"csv": atomic_write_text(self.out / RESULTS_CSV, results_csv_text(rows))}
+        parquet = write_parquet(self.out / RESULTS_PARQUET, rows)
+        if parquet is not None:
+            files["parquet"] = parquet
+        return files

@@ -1,0 +1,309 @@
+"""Sweeps through the FMUs: a 4x4 grid on a 2-worker local cluster equals the serial run, interrupted
+sweeps resume, diverging points are recorded as such, the reference engine agrees with the FMU engine, the
+`sweep` subcommand. The FMUs are built once per session; horizons are short (1-2 s) to keep this fast."""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ipoc_cosim.fmu_build import build_all
+from ipoc_cosim.sweep import (COLUMN_NAMES, NUMERIC_COLUMNS, SweepSettings, SweepSpec, local_cluster,
+                              read_results, run_sweep)
+from ipoc_cosim.sweep.command import add_parser
+from ipoc_cosim.sweep.evaluate import Job, cache_size, cached_master, fmu_key, run_batch
+from ipoc_cosim.sweep.store import JOURNAL_FILE, SETTINGS_FILE
+
+GRID_4X4 = {"phi0": "-1:1:4", "dphi0": "-6:6:4", "x_d0": 0, "dx_d0": 0, "m0": 1.5, "m1": 0.3, "l": 0.3}
+STOP = 2.0
+
+
+@pytest.fixture(scope="session")
+def sweep_fmus(tmp_path_factory, designs) -> dict[str, bytes]:
+    """Plant + the three paper controllers, built once: key -> FMU bytes."""
+    paths = build_all(tmp_path_factory.mktemp("sweep_fmus"), designs)
+    return {k: p.read_bytes() for k, p in paths.items()}
+
+
+@pytest.fixture(scope="module")
+def serial_4x4(tmp_path_factory, designs, sweep_fmus):
+    """The 4x4 grid, three controllers, 2 s through the FMUs, serially."""
+    spec = SweepSpec.from_text(GRID_4X4)
+    return run_sweep(spec, designs, tmp_path_factory.mktemp("serial_4x4"), settings=SweepSettings(stop=STOP),
+                     fmus=sweep_fmus, serial=True, progress=False)
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A 2-worker local cluster shared by the tests that pass ``client=``."""
+    from distributed import Client
+
+    with local_cluster(2) as cluster, Client(cluster) as c:
+        yield c
+
+
+def assert_tables_equal(a: dict, b: dict, cols=NUMERIC_COLUMNS) -> None:
+    for c in cols:
+        if a[c].dtype.kind == "f":
+            assert np.array_equal(a[c], b[c], equal_nan=True), c
+        else:
+            assert np.array_equal(a[c], b[c]), c
+
+
+# ---- serial vs cluster --------------------------------------------------------------------------------
+def test_cluster_equals_serial(serial_4x4, designs, sweep_fmus, tmp_path):
+    spec = SweepSpec.from_text(GRID_4X4)
+    dask_run = run_sweep(spec, designs, tmp_path, settings=SweepSettings(stop=STOP), fmus=sweep_fmus, workers=2,
+                         progress=False, figure=False)
+    assert dask_run.executor == "dask" and dask_run.workers == 2 and dask_run.batches > 2
+    assert dask_run.complete and dask_run.computed == 48 == serial_4x4.computed
+    a, b = serial_4x4.table(), dask_run.table()
+    assert list(a["point_id"]) == list(range(48))
+    assert_tables_equal(a, b)
+    assert list(a["status"]) == list(b["status"])
+    # the grid holds every kind of outcome the comparison should cover
+    assert {"ok", "diverged"} <= set(a["status"]) and a["stabilised"].any() and (~a["stabilised"]).any()
+    # what was written is what was returned, exactly
+    assert_tables_equal(read_results(tmp_path / "sweep_results.csv"), b, COLUMN_NAMES)
+
+
+def test_serial_outputs(serial_4x4):
+    files = serial_4x4.files
+    assert {"settings", "journal", "csv", "figure"} <= set(files)
+    assert files["figure"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    t = serial_4x4.table()
+    # point ids: controller-major, grid in AXES order (phi0 slowest)
+    assert list(t["controller"][:16]) == ["theorem1"] * 16 and list(t["controller"][32:]) == ["lqr"] * 16
+    assert list(t["phi0"][:4]) == [-1.0] * 4 and list(t["dphi0"][:4]) == list(np.linspace(-6, 6, 4))
+    ok = t["status"] == "ok"
+    assert np.all(np.isfinite(t["final_norm"][ok])) and np.all(np.isnan(t["t_diverged"][ok]))
+    assert np.array_equal(t["stabilised"], ok & (t["final_norm"] <= 0.05))
+    assert np.array_equal(t["exceeds_track"], t["peak_xd"] > 1.0)
+    assert np.all(t["V0"] >= 0)
+
+
+# ---- engines ------------------------------------------------------------------------------------------
+def test_reference_engine_agrees_with_fmus(serial_4x4, designs, tmp_path):
+    """Gauss–Seidel reference vs the FMUs: same status, stabilised and flags; peaks, final state and t_diverged
+    within 1e-8 (absolute, relative for values above 1)."""
+    spec = SweepSpec.from_text(GRID_4X4)
+    ref = run_sweep(spec, designs, tmp_path, settings=SweepSettings(stop=STOP, engine="reference"), serial=True,
+                    progress=False, figure=False)
+    a, b = serial_4x4.table(), ref.table()
+    assert list(a["status"]) == list(b["status"])
+    for c in ("stabilised", "exceeds_track", "left_box"):
+        assert np.array_equal(a[c], b[c]), c
+    for c in ("peak_xd", "peak_u", "peak_phi", "peak_dphi", "final_norm", "t_diverged"):
+        fa, fb = a[c], b[c]
+        assert np.array_equal(np.isfinite(fa), np.isfinite(fb)), c
+        fin = np.isfinite(fa)
+        assert np.max(np.abs(fa[fin] - fb[fin]) / np.maximum(1.0, np.abs(fa[fin]))) <= 1e-8, c
+
+
+def test_diverging_points_are_recorded(designs, sweep_fmus, tmp_path):
+    """A mismatched plant (l = 1 m instead of 0.3) makes Theorem 2 blow up (an FMU stops the run on a
+    non-finite value) and a heavy cart (m0 = 6 kg) makes LQR fall over (finite state, |phi| > pi/2):
+    both are 'diverged', every other point still runs and is ok."""
+    spec = SweepSpec.from_text({"phi0": "0.2,0.5", "dphi0": 0, "x_d0": 0, "dx_d0": 0, "m0": "1.5,6",
+                                "m1": 0.3, "l": "0.3,1.0"})
+    r = run_sweep(spec, {k: designs[k] for k in ("theorem2", "lqr")}, tmp_path, settings=SweepSettings(stop=STOP),
+                  fmus=sweep_fmus, serial=True, progress=False, figure=False, batch_size=3)
+    t = r.table()
+    assert r.complete and len(t["status"]) == 16
+
+    def row(ctrl, phi0, m0, l):
+        k = np.nonzero((t["controller"] == ctrl) & (t["phi0"] == phi0) & (t["m0"] == m0) & (t["l"] == l))[0]
+        assert len(k) == 1
+        return {c: t[c][k[0]] for c in t}
+
+    blown = row("theorem2", 0.5, 1.5, 1.0)
+    assert blown["status"] == "diverged" and not blown["stabilised"] and blown["left_box"]
+    assert 0 < blown["t_diverged"] < STOP and math.isinf(blown["final_norm"]) and math.isinf(blown["settle_phi"])
+    assert " failed at t=" in blown["message"] and np.isfinite(blown["peak_u"])  # an FMU stopped the run
+    fell = row("lqr", 0.5, 6.0, 0.3)
+    assert fell["status"] == "diverged" and fell["message"].startswith("|phi| = ") and "failed" not in fell["message"]
+    assert fell["peak_phi"] > math.pi / 2
+    for ctrl in ("theorem2", "lqr"):
+        for phi0 in (0.2, 0.5):
+            assert row(ctrl, phi0, 1.5, 0.3)["status"] == "ok"
+    assert set(t["status"]) <= {"ok", "diverged"}
+
+
+# ---- resume -------------------------------------------------------------------------------------------
+RESUME_GRID = {"phi0": "-0.6:0.6:3", "dphi0": "-2:2:3", "x_d0": 0, "dx_d0": 0, "m0": 1.5, "m1": 0.3, "l": 0.3}
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory, designs, sweep_fmus):
+    spec = SweepSpec.from_text(RESUME_GRID)
+    return run_sweep(spec, {"theorem2": designs["theorem2"]}, tmp_path_factory.mktemp("uninterrupted"),
+                     settings=SweepSettings(stop=1.0), fmus=sweep_fmus, serial=True, progress=False, figure=False)
+
+
+def _resume_args(designs, sweep_fmus):
+    return dict(spec=SweepSpec.from_text(RESUME_GRID), designs={"theorem2": designs["theorem2"]},
+                settings=SweepSettings(stop=1.0), fmus=sweep_fmus, progress=False, figure=False)
+
+
+def test_resume_after_limit(uninterrupted, designs, sweep_fmus, tmp_path):
+    kw = _resume_args(designs, sweep_fmus)
+    first = run_sweep(out_dir=tmp_path, serial=True, limit=4, batch_size=2, **kw)
+    assert (first.computed, first.skipped, first.remaining, first.complete) == (4, 0, 5, False)
+    assert sorted(r["point_id"] for r in first.rows) == [0, 1, 2, 3]
+    second = run_sweep(out_dir=tmp_path, serial=True, batch_size=2, **kw)
+    assert (second.computed, second.skipped, second.remaining) == (5, 4, 0)
+    assert_tables_equal(second.table(), uninterrupted.table(), COLUMN_NAMES)
+    third = run_sweep(out_dir=tmp_path, serial=True, **kw)
+    assert (third.computed, third.skipped) == (0, 9)
+    assert_tables_equal(read_results(tmp_path / "sweep_results.csv"), uninterrupted.table(), COLUMN_NAMES)
+
+
+def test_resume_after_exception_and_torn_journal(uninterrupted, designs, sweep_fmus, tmp_path):
+    """Raising after two stored batches keeps them; a half-written last journal line (a crash during the
+    write) is dropped on load and its point computed again."""
+    kw = _resume_args(designs, sweep_fmus)
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_two(done, total):
+        if done >= 4:
+            raise Stop
+
+    with pytest.raises(Stop):
+        run_sweep(out_dir=tmp_path, serial=True, batch_size=2, on_batch=stop_after_two, **kw)
+    journal = tmp_path / JOURNAL_FILE
+    lines = journal.read_text().splitlines(keepends=True)
+    assert len(lines) == 1 + 4
+    journal.write_text("".join(lines[:-1]) + lines[-1][: len(lines[-1]) // 2])  # torn last line
+    again = run_sweep(out_dir=tmp_path, serial=True, batch_size=2, **kw)
+    assert (again.skipped, again.computed, again.dropped) == (3, 6, 1)
+    assert_tables_equal(again.table(), uninterrupted.table(), COLUMN_NAMES)
+    assert len(journal.read_text().splitlines()) == 1 + 9
+
+
+def test_resume_on_cluster_reuses_worker_masters(uninterrupted, designs, sweep_fmus, client, tmp_path):
+    kw = _resume_args(designs, sweep_fmus)
+    seen: list[dict] = []
+    first = run_sweep(out_dir=tmp_path, client=client, limit=5, batch_size=1, **kw,
+                      on_batch=lambda done, total: seen.append(client.run(cache_size)))
+    assert (first.computed, first.remaining) == (5, 4)
+    # every worker built its one Master (plant + theorem2) up front and kept reusing it
+    assert len(seen) == 5 and all(set(s.values()) == {1} and len(s) == 2 for s in seen)
+    assert set(client.run(cache_size).values()) == {0}  # closed at the end of the sweep
+    # the rest through the scheduler's address, as `--scheduler tcp://host:8786` does
+    second = run_sweep(out_dir=tmp_path, scheduler=client.scheduler.address, batch_size=1, **kw)
+    assert (second.skipped, second.computed, second.executor, second.workers) == (5, 4, "dask", 2)
+    assert_tables_equal(second.table(), uninterrupted.table(), COLUMN_NAMES)
+
+
+def test_different_settings_refused_then_fresh(uninterrupted, designs, sweep_fmus, tmp_path):
+    kw = _resume_args(designs, sweep_fmus)
+    run_sweep(out_dir=tmp_path, serial=True, limit=2, **kw)
+    kw["settings"] = SweepSettings(stop=1.0, tol=0.01)
+    with pytest.raises(ValueError, match=r"different settings \(settings\.tol\).*--fresh") as err:
+        run_sweep(out_dir=tmp_path, serial=True, **kw)
+    assert "\n" not in str(err.value)
+    kw["designs"] = {"lqr": designs["lqr"]}
+    with pytest.raises(ValueError, match="controllers"):
+        run_sweep(out_dir=tmp_path, serial=True, **kw)
+    fresh = run_sweep(out_dir=tmp_path, serial=True, fresh=True, **kw)
+    assert (fresh.skipped, fresh.computed) == (0, 9)
+    assert set(fresh.table()["controller"]) == {"lqr"}
+
+
+# ---- worker pieces ------------------------------------------------------------------------------------
+def test_master_cache(designs, sweep_fmus):
+    plant, ctrl = sweep_fmus["plant"], sweep_fmus["theorem1"]
+    job = Job("theorem1", designs["theorem1"], SweepSettings(stop=0.5), fmu_key(plant), fmu_key(ctrl))
+    m1 = cached_master(job, plant, ctrl)
+    pts = np.array([[0.3, 0.0, 0.0, 0.0, 1.5, 0.3, 0.3], [-0.3, 1.0, 0.1, 0.0, 2.0, 0.3, 0.3]])
+    rows = run_batch(job, [7, 8], pts, plant, ctrl)
+    assert cached_master(job, plant, ctrl) is m1
+    again = run_batch(job, [7, 8], pts[::-1], plant, ctrl)[::-1]  # reused instances are reset between points
+    assert [r["point_id"] for r in rows] == [7, 8] and [r["status"] for r in rows] == ["ok", "ok"]
+    for a, b in zip(rows, again):
+        assert {k: v for k, v in a.items() if k != "point_id"} == {k: v for k, v in b.items() if k != "point_id"}
+    with pytest.raises(ValueError, match="FMU bytes"):
+        run_batch(job, [0], pts[:1])
+
+
+# ---- the subcommand -----------------------------------------------------------------------------------
+def _cli(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="ipoc-cosim")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def test_cli_sweep_resumes_and_refuses_changes(tmp_path, capsys):
+    out = tmp_path / "sw"
+    base = ["sweep", "--engine", "reference", "--controllers", "theorem2", "--phi0=-0.5:0.5:3", "--dphi0", "0,3",
+            "--stop", "1", "--serial", "--quiet", "--out", str(out)]
+    assert _cli(base + ["--limit", "4"]) == 0
+    text = capsys.readouterr().out
+    assert "4 point(s) computed" in text and "2 point(s) pending" in text
+    assert _cli(base) == 0
+    assert "2 point(s) computed, 4 already done, 0 remaining of 6" in capsys.readouterr().out
+    for name in (SETTINGS_FILE, JOURNAL_FILE, "sweep_results.csv", "sweep_heatmap.png"):
+        assert (out / name).is_file(), name
+    with pytest.raises(ValueError, match="--fresh"):
+        _cli(base[:-2] + ["--stop", "2", "--out", str(out)])
+    assert _cli(base + ["--random", "5", "--phi0=-0.5:0.5", "--dphi0=-1:1", "--fresh", "--no-figure"]) == 0
+    assert "5 point(s) computed, 0 already done" in capsys.readouterr().out
+    t = read_results(out / "sweep_results.csv")
+    assert len(t["phi0"]) == 5 and len(set(t["phi0"])) == 5
+    assert np.all(np.abs(t["phi0"]) <= 0.5) and np.all(np.abs(t["dphi0"]) <= 1.0)
+    assert not (out / "sweep_heatmap.png").exists()
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--controllers", "theorem3"], r"--controllers: unknown controller 'theorem3'; allowed: theorem1"),
+    (["--phi0", "2"], r"--phi0: 2 is outside the allowed range -pi/2 < phi0 < pi/2 rad"),
+    (["--x-d0", "1.5"], r"--x-d0: 1.5 is outside the allowed range \|x_d0\| < track limit 1 m"),
+    (["--m0", "0"], r"--m0: 0 is outside the allowed range 0 < m0 <= 1000 kg"),
+    (["--dphi0", "1:2"], r"--dphi0: a grid range is 'LO:HI:N'"),
+    (["--random", "4", "--phi0", "0,1"], r"--phi0: a random sample takes one fixed value or a range 'LO:HI'"),
+    (["--stop", "1", "--step", "0.3"], r"--step 0.3 s does not divide --stop 1 s"),
+    (["--tol", "-1"], r"--tol must be a finite number > 0"),
+    (["--workers", "0"], r"--workers must be an integer >= 1"),
+    (["--serial", "--scheduler", "tcp://localhost:8786"], r"--serial and --scheduler exclude each other"),
+    (["--scheduler", "localhost:8786"], r"--scheduler must be an address like tcp://host:8786"),
+    (["--serial", "--workers", "2"], r"--workers sets the size of the local cluster; it does not combine"),
+    (["--batch-size", "0"], r"--batch-size must be an integer >= 1"),
+    (["--limit", "-3"], r"--limit must be an integer >= 1"),
+    (["--random", "3", "--phi0", "0:1:3"], r"--phi0: a random sample takes a range 'LO:HI'"),
+    (["--design", "missing.json"], r"--design: file not found"),
+])
+def test_cli_bad_input_is_one_line_value_error(argv, match, tmp_path):
+    base = ["sweep", "--engine", "reference", "--controllers", "lqr", "--phi0", "0.1", "--dphi0", "0",
+            "--stop", "1", "--quiet", "--out", str(tmp_path / "bad")]
+    with pytest.raises(ValueError, match=match) as err:
+        _cli(base + argv)
+    assert "\n" not in str(err.value)
+    assert not (tmp_path / "bad" / JOURNAL_FILE).exists()
+
+
+def test_sweep_out_is_a_file(tmp_path, designs):
+    f = tmp_path / "file"
+    f.write_text("x")
+    spec = SweepSpec.from_text({**RESUME_GRID, "phi0": 0.1, "dphi0": 0})
+    with pytest.raises(ValueError, match="exists and is not a folder"):
+        run_sweep(spec, {"lqr": designs["lqr"]}, f, settings=SweepSettings(engine="reference", stop=0.1), serial=True)
+
+
+def test_figure_settling_colour_and_random(designs, tmp_path):
+    from ipoc_cosim.sweep.figures import ellipse_slice
+
+    spec = SweepSpec.from_text({**RESUME_GRID, "phi0": "-0.4:0.4", "dphi0": "-1:1"}, samples=12, seed=3)
+    r = run_sweep(spec, {k: designs[k] for k in ("theorem1", "theorem2")}, Path(tmp_path),
+                  settings=SweepSettings(engine="reference", stop=1.0), serial=True, progress=False,
+                  color="settle_phi")
+    assert r.files["figure"].stat().st_size > 10_000
+    for name in ("theorem1", "theorem2", "lqr"):
+        e = ellipse_slice(designs[name].Q)
+        q = designs[name].Q[2:4, 2:4]
+        assert np.allclose(np.einsum("ni,ij,nj->n", e, q, e), 1.0)
