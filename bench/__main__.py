@@ -16,43 +16,53 @@ from .common import machine
 SECTIONS = ("lmi", "cosim", "accuracy", "memory", "sweep")
 
 
+TABLES = (("lmi", lmi_bench.table), ("cosim", cosim_bench.table), ("accuracy", accuracy_bench.table),
+          ("memory", memory_bench.table))
+
+
+def render(results: dict) -> list[str]:
+    """Markdown tables for every section present in results."""
+    m = results["machine"]
+    lines = [f"Machine: {m['platform']}, {m['cpus']} CPUs, Python {m['python']} — {m['date']}", ""]
+    for key, table in TABLES:
+        if key in results:
+            lines += table(results[key]) + [""]
+    if "sweep" in results:
+        from . import sweep_bench
+        lines += sweep_bench.table(results["sweep"]) + [""]
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench", description=__doc__)
     ap.add_argument("--only", choices=SECTIONS, action="append", help="run only these sections")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", default=str(Path(__file__).with_name("results.json")))
+    ap.add_argument("--report", action="store_true", help="print the tables of the existing results.json, run nothing")
     args = ap.parse_args(argv)
+    if args.report:
+        print("\n".join(render(json.loads(Path(args.out).read_text()))))
+        return 0
     sections = args.only or list(SECTIONS)
     out_path = Path(args.out)
     results: dict = json.loads(out_path.read_text()) if args.only and out_path.is_file() else {}
     results["machine"] = machine()
-    lines: list[str] = [f"Machine: {results['machine']['platform']}, {results['machine']['cpus']} CPUs, "
-                        f"Python {results['machine']['python']} — {results['machine']['date']}", ""]
     designs = paper_designs("exact")
     with tempfile.TemporaryDirectory() as tmp:
         fmus = build_all(Path(tmp) / "fmu", designs)
         if "lmi" in sections:
             results["lmi"] = lmi_bench.run(args.repeats)
-            lines += lmi_bench.table(results["lmi"]) + [""]
         if "cosim" in sections:
             results["cosim"] = cosim_bench.run(fmus, designs, args.repeats)
-            lines += cosim_bench.table(results["cosim"]) + [""]
         if "accuracy" in sections:
             results["accuracy"] = accuracy_bench.run(fmus, designs)
-            lines += accuracy_bench.table(results["accuracy"]) + [""]
         if "memory" in sections:
             results["memory"] = memory_bench.run(fmus)
-            lines += memory_bench.table(results["memory"]) + [""]
         if "sweep" in sections:
-            try:
-                from . import sweep_bench
-            except ImportError as exc:
-                lines += [f"sweep benchmark not run: {exc}", ""]
-            else:
-                results["sweep"] = sweep_bench.run()
-                lines += sweep_bench.table(results["sweep"]) + [""]
+            from . import sweep_bench
+            results["sweep"] = sweep_bench.run()
     atomic_write_text(args.out, json.dumps(results, indent=1, default=float))
-    print("\n".join(lines))
+    print("\n".join(render(results)))
     print(f"wrote {args.out}")
     return 0
 

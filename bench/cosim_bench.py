@@ -46,13 +46,41 @@ def in_process_loop(design, x0=PAPER.x0, stop: float = STOP, h: float = STEP) ->
     return log
 
 
-def _best_rate(fn, repeats: int) -> tuple[float, list[float]]:
+def _best_rate(fn, repeats: int, own_clock: bool = False) -> tuple[float, list[float]]:
+    """Median macro steps/s over repeats; own_clock: use the result's ``wall_time`` (the stepping alone, as
+    libcosim's child process reports it) instead of the wall time of the call."""
     rates = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        fn()
-        rates.append(N / (time.perf_counter() - t0))
+        res = fn()
+        rates.append(N / (res.wall_time if own_clock else time.perf_counter() - t0))
     return sorted(rates)[len(rates) // 2], rates
+
+
+def fmi_call_floor(controller_fmu: Path, n: int = 20_000) -> float:
+    """Cost (s) of one FMI call into a pythonfmu FMU whose Python side does nothing: the controller's
+    fmi2DoStep (stateless), called raw through ctypes as the master does."""
+    import ctypes
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(controller_fmu))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(controller_fmu)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="floor")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    do_step, comp = fmu.dll.fmi2DoStep, ctypes.c_void_p(fmu.component)
+    t, h, flag = ctypes.c_double(0.0), ctypes.c_double(1e-3), ctypes.c_int(1)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        do_step(comp, t, h, flag)
+    dt = (time.perf_counter() - t0) / n
+    fmu.terminate()
+    fmu.freeInstance()
+    return dt
 
 
 def run(fmus: dict[str, Path], designs: dict, repeats: int = 5) -> dict:
@@ -66,16 +94,20 @@ def run(fmus: dict[str, Path], designs: dict, repeats: int = 5) -> dict:
                                                                           repeats)
     out["in_process"], out["in_process_all"] = _best_rate(lambda: in_process_loop(d), repeats)
     try:
-        from ipoc_cosim.interop.libcosim import run_libcosim
+        from ipoc_cosim.interop import libcosim
     except ImportError as exc:                              # libcosimpy missing: say so in the table
         out["libcosim"] = None
         out["libcosim_note"] = f"not run: {exc}"
     else:
-        out["libcosim"], out["libcosim_all"] = _best_rate(
-            lambda: run_libcosim(system, stop_time=STOP, step=STEP), max(2, repeats // 2))
+        if libcosim.available():
+            out["libcosim"], out["libcosim_all"] = _best_rate(
+                lambda: libcosim.run_system(system, STOP, step=STEP), max(3, repeats // 2), own_clock=True)
+        else:
+            out["libcosim"], out["libcosim_note"] = None, "not run: libcosimpy is not installed"
     out["scipy_sampled"], _ = _best_rate(lambda: R.sampled(PAPER.params, d, PAPER.x0, STOP, STEP,
                                                             integrator="solve_ivp"), 1)
     out["scipy_continuous"], _ = _best_rate(lambda: R.continuous(PAPER.params, d, PAPER.x0, STOP, STEP), 3)
+    out["fmi_call_floor_us"] = 1e6 * min(fmi_call_floor(fmus["theorem2"]) for _ in range(3))
     gs = out["master_gauss-seidel"]
     out["fmi_overhead"] = out["in_process"] / gs
     out["vs_libcosim"] = gs / out["libcosim"] if out.get("libcosim") else None
@@ -93,9 +125,15 @@ def table(r: dict) -> list[str]:
         "|---|---|---|---|",
         row("our master, Gauss–Seidel", "master_gauss-seidel", "≥ 30,000"),
         row("our master, Jacobi", "master_jacobi", "≥ 30,000"),
-        row("libcosim (same FMUs)", "libcosim", "ours ≥ 3× faster"),
+        row("libcosim (same FMUs; its stepping time, in a child process)", "libcosim", "ours ≥ 3× faster"),
         row("in-process loop, same kernels, no FMI", "in_process",
             f"FMI overhead ≤ 2× (measured {r['fmi_overhead']:.2f}×)"),
         row("scipy: sampled-data, solve_ivp per step", "scipy_sampled"),
         row("scipy: continuous PDC, solve_ivp", "scipy_continuous"),
+        "",
+        f"One macro step of the Gauss–Seidel loop makes 8 FMI calls (controller: setReal, getReal u/V, getBoolean "
+        f"in_box, doStep; plant: setReal u, doStep, getReal). A call into a pythonfmu FMU whose Python side does "
+        f"nothing costs {r['fmi_call_floor_us']:.2f} µs here, so the FMI layer alone is ≈ "
+        f"{8 * r['fmi_call_floor_us']:.1f} µs a step, against {1e6 / r['in_process']:.1f} µs for the whole "
+        f"in-process step.",
     ]
