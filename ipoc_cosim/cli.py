@@ -75,9 +75,9 @@ def _add_plant_args(p: argparse.ArgumentParser) -> None:
 
 def cmd_design(args) -> int:
     from . import lmi
-    from .lqr import lqr
+    from .lqr import linearisation, lqr
     from .params import PAPER
-    from .ts_model import C_DEFAULT, TSModel
+    from .ts_model import C_DEFAULT, TSModel, mismatch
 
     C = _matrix(args.C) if args.C else C_DEFAULT
     model = TSModel(params=_params(args), box=PAPER.box, variant=args.model, C=C)
@@ -94,6 +94,11 @@ def cmd_design(args) -> int:
         design = lmi.theorem2(model, alpha=args.alpha, lam=lam, x0=x0, mu=args.mu,
                               region=args.region, solver=args.solver)
     print(design.summary())
+    print(f"  T–S model ({args.model}): largest |sum h_r (A_r x + B_r u) - eq. (4)| over the box "
+          f"{mismatch(model):.1e}")
+    poles = np.linalg.eigvals(linearisation(model.params)[0])
+    print("  open-loop poles of the linearisation at the origin (1/s): "
+          + ", ".join(f"{p.real:+.3g}" for p in sorted(poles, key=lambda p: p.real)))
     if args.out:
         print(f"wrote {design.save(args.out)}")
     return 0
