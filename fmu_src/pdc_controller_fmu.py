@@ -14,48 +14,31 @@ FMI 2.0 co-simulation, one FMU per design, gains baked in as parameter start val
   ``region``; informational: changing them does not change the law).
 
 This file is a template: ``ipoc_cosim.fmu_build`` renames the class to the FMU's model name, rewrites the
-build-time configuration block (kernel package name and the design as JSON) and saves the result under a
-module name unique to its content. Imported from the source checkout as is, it uses ``ipoc_cosim`` as its
-kernels, but its placeholder CONFIG holds no design: only the builder's rendering can be instantiated.
+build-time configuration block (names of the kernel package and of the support module, the design as JSON) and
+saves the result under a module name unique to its content. Imported from the source checkout as is (with
+``fmu_src/`` on sys.path), it uses ``ipoc_cosim`` as its kernels, but its placeholder CONFIG holds no design:
+only the builder's rendering can be instantiated.
 
 The law is evaluated lazily: setting inputs or parameters only marks the outputs stale, reading an output
 recomputes it once. Errors (non-finite input, parameter out of range) are logged through pythonfmu's logger
-and raised, which the FMI wrapper reports as an error status (fmi2Fatal in pythonfmu 0.7, which has no other
-way to report an error from Python); the instance then refuses every further step. Every FMI entry point
-gives back the references the 0.7 wrapper wrongly drops on an exception (:func:`give_back_references`), so
-errors never crash the host.
+and raised, which the FMI wrapper reports as an error status (fmi2Fatal in pythonfmu 0.7); the instance then
+refuses every further step, and no error crashes the host (see the support module, ``fmu_src/_fmu_support.py``).
 No module-level mutable state: everything lives on the instance.
 """
-import ctypes
 import importlib
-import json
 import math
-import os
-import sys
-from xml.etree.ElementTree import Element
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
-from pythonfmu.default_experiment import DefaultExperiment
-from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, String
+from pythonfmu.enums import Fmi2Initial
 
 # --- build-time configuration (rewritten by ipoc_cosim.fmu_build) ---
 KERNELS = "ipoc_cosim"
+SUPPORT = "_fmu_support"
 CONFIG = "{}"
 # --- end of build-time configuration ---
 
-
-def _import_kernel(name: str):
-    """``KERNELS.<name>``. Another FMU built from the same kernels (same hash, same content) may have imported
-    the package from its own extraction folder, which its importer may have deleted since (fmpy's
-    simulate_fmu does): this FMU's copy then joins the package's search path, ahead of the others."""
-    package = sys.modules.get(KERNELS)
-    own = os.path.join(os.path.dirname(os.path.abspath(__file__)), KERNELS)
-    if package is not None and os.path.isdir(own) and own not in list(getattr(package, "__path__", ())):
-        package.__path__.insert(0, own)
-    return importlib.import_module(KERNELS + "." + name)
-
-
-_pdc = _import_kernel("pdc")
+_support = importlib.import_module(SUPPORT)
+_pdc = _support.import_kernel(KERNELS, "pdc", __file__)
 
 STATE_NAMES = ("x_d", "dx_d", "phi", "dphi")
 PREMISES = ("s1 = 1/(m0 + m1 sin^2 phi)", "s2 = cos phi", "s3 = sin(phi)/phi", "s4 = dphi sin phi")
@@ -73,60 +56,24 @@ META_REALS = (("alpha", "Decay rate alpha of Theorem 2 (informational)"),
               ("certificate_margin", "Smallest eigenvalue margin of the design's LMIs re-evaluated in numpy "
                                      "(informational)"))
 
-_INSTANTIATED, _INITIALIZATION, _STEPPING = 0, 1, 2
+_STEPPING = _support.STEPPING
+_get_real = _support.get_real
 
 
-class _ExactReal(Real):
-    """A Real whose start value is written with repr() (shortest round-trip) instead of pythonfmu's .16g."""
-
-    def to_xml(self) -> Element:
-        node = super().to_xml()
-        if self.start is not None:
-            node.find("Real").set("start", repr(float(self.start)))
-        return node
-
-
-class SlaveError(RuntimeError):
-    """An error this slave detected and already logged."""
-
-
-def give_back_references(slave: Fmi2Slave) -> None:
-    """Compensate pythonfmu 0.7's exception handling before an exception leaves an FMI call.
-
-    On any Python exception the C++ wrapper (PySlaveInstance::handle_py_exception -> cleanPyObject)
-    Py_XDECREFs its references to the slave instance, its class and its log queue but keeps using them:
-    after a couple of errors the instance is freed under the wrapper and the host process crashes. One
-    Py_IncRef of each per escaping exception restores the balance (the final fmi2FreeInstance releases them).
-    Only for instances created by the wrapper (pythonfmu 0.7's binary, bundled in the FMU at build time).
-    """
-    incref = ctypes.pythonapi.Py_IncRef
-    for obj in (slave, type(slave), slave.log_queue):
-        incref(ctypes.py_object(obj))
-
-
+@_support.fmu_slave
 class PdcController(Fmi2Slave):
-    """T–S fuzzy PDC law u = -sum_r h_r K_r x with the design's gains, V = x^T Q x and the box flag."""
+    """T–S fuzzy PDC law u = -sum_r h_r K_r x with the design's gains, V = x^T Q x and the box flag.
+
+    ``_fail``/``_escape``/``_refuse_step``, fmi2Enter/ExitInitializationMode and the refused Integer calls come
+    from the support module (``@_support.fmu_slave``).
+    """
 
     def __init__(self, **kwargs: object) -> None:
-        try:
-            self._setup(**kwargs)
-        except BaseException:
-            if "logger" in kwargs:  # the wrapper drops its class reference on a failed instantiation too
-                ctypes.pythonapi.Py_IncRef(ctypes.py_object(type(self)))
-            raise
+        _support.initialize(self, kwargs, CONFIG, "T–S fuzzy PDC controller, eq. (10)")
 
-    def _setup(self, **kwargs) -> None:
-        super().__init__(**kwargs)
-        cfg = json.loads(CONFIG)
-        self.description = cfg.get("description", "T–S fuzzy PDC controller, eq. (10)")
-        self.version = cfg.get("version")
-        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=1e-3)
+    def _setup(self, cfg: dict) -> None:
         self._law = _pdc.pdc_scalar
         self._lyap = _pdc.lyapunov_scalar
-        self._mode = _INSTANTIATED
-        self._error = None
-        # Instantiated by pythonfmu's C++ wrapper (it passes its logger), not by the builder or a test?
-        self._wrapped = "logger" in kwargs
         # Outputs are recomputed lazily: set when an input or a parameter they depend on changes.
         self._stale_u = self._stale_v = self._stale_box = True
 
@@ -188,10 +135,7 @@ class PdcController(Fmi2Slave):
                 specs.append((f"Q[{i + 1},{j + 1}]", par, tun, exact,
                               f"Lyapunov matrix entry ({STATE_NAMES[i]}, {STATE_NAMES[j]}), V = x^T Q x"))
         specs += [(name, par, fixed, exact, desc) for name, desc, _ in meta]
-        for vr, (name, causality, variability, initial, description) in enumerate(specs):
-            self.register_variable(_ExactReal(
-                name, causality=causality, variability=variability, initial=initial, description=description,
-                getter=(lambda i=vr: r[i]), setter=(lambda v, i=vr: self.set_real([i], [v]))))
+        _support.register_reals(self, specs, r)
         nb = self._n_real
         self.register_variable(Boolean(
             "in_box", causality=out, variability=Fmi2Variability.discrete, initial=calc,
@@ -210,28 +154,6 @@ class PdcController(Fmi2Slave):
             "variant", causality=par, variability=fixed, initial=exact,
             description="T–S model variant the design was made on: exact or paper (informational)",
             getter=lambda: self._s[1], setter=lambda v: self.set_string([nb + 3], [v])))
-
-    # ---- errors -------------------------------------------------------------------------------------
-    def _fail(self, message: str) -> None:
-        """Log an error through pythonfmu's logger, remember it, and raise :class:`SlaveError`."""
-        if self._error is None:
-            self._error = message
-        self._log_error(message)
-        raise SlaveError(f"{self.modelName}: {message}")
-
-    def _log_error(self, message: str) -> None:
-        # The wrapper hands the text to the FMI logger as a printf format: escape '%'.
-        self.log(f"{self.modelName}: {message}".replace("%", "%%"), Fmi2Status.error)
-
-    def _escape(self, exc: BaseException, where: str) -> None:
-        """An exception is leaving an FMI call: log it if unexpected, then undo the wrapper's reference bug."""
-        if not isinstance(exc, SlaveError):
-            message = f"{where}: unexpected {type(exc).__name__}: {exc}"
-            if self._error is None:
-                self._error = message
-            self._log_error(message)
-        if self._wrapped:
-            give_back_references(self)
 
     def _check_bounds(self) -> None:
         bad = [k + 1 for k, (lo, hi) in enumerate(self._bounds) if not lo < hi]
@@ -265,26 +187,15 @@ class PdcController(Fmi2Slave):
         self._b[0] = -self._phi_max <= r[2] <= self._phi_max and -self._dphi_max <= r[3] <= self._dphi_max
         self._stale_box = False
 
+    def _leave_initialization(self) -> None:
+        self._check_bounds()
+
     # ---- FMI ----------------------------------------------------------------------------------------
-    def enter_initialization_mode(self) -> None:
-        self._mode = _INITIALIZATION
-
-    def exit_initialization_mode(self) -> None:
-        try:
-            if self._error is not None:
-                self._fail(f"cannot leave initialization mode after an error: {self._error}")
-            self._check_bounds()
-            self._mode = _STEPPING
-        except BaseException as exc:
-            self._escape(exc, "exitInitializationMode")
-            raise
-
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._error is None:
             return True
         try:
-            self._fail(f"doStep refused at t = {current_time!r} s: the instance is in error "
-                       f"(earlier error: {self._error})")
+            self._refuse_step(current_time)
         except BaseException as exc:
             self._escape(exc, "doStep")
             raise
@@ -295,14 +206,10 @@ class PdcController(Fmi2Slave):
                 self._compute_u()
             if self._stale_v and V in vrs:
                 self._compute_v()
-            r = self._r
-            try:
-                return [r[i] for i in vrs]
-            except (IndexError, TypeError):
-                self._fail(f"getReal: no Real variable among value references {list(vrs)}")
         except BaseException as exc:
             self._escape(exc, "getReal")
             raise
+        return _get_real(self, vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         try:
@@ -373,13 +280,7 @@ class PdcController(Fmi2Slave):
             nb = self._n_real
             if self._stale_box and nb in vrs:
                 self._compute_box()
-            b = self._b
-            out = []
-            for i in vrs:
-                if not 0 <= i - nb < 2:
-                    self._fail(f"getBoolean: value reference {i} is not a Boolean variable")
-                out.append(b[i - nb])
-            return out
+            return _support.read_values(self, "Boolean", vrs, nb, self._b)
         except BaseException as exc:
             self._escape(exc, "getBoolean")
             raise
@@ -399,14 +300,7 @@ class PdcController(Fmi2Slave):
 
     def get_string(self, vrs: list[int]) -> list[str]:
         try:
-            n0 = self._n_real + 2
-            s = self._s
-            out = []
-            for i in vrs:
-                if not 0 <= i - n0 < 2:
-                    self._fail(f"getString: value reference {i} is not a String variable")
-                out.append(s[i - n0])
-            return out
+            return _support.read_values(self, "String", vrs, self._n_real + 2, self._s)
         except BaseException as exc:
             self._escape(exc, "getString")
             raise
@@ -423,18 +317,4 @@ class PdcController(Fmi2Slave):
                 self._s[i - n0] = str(v)
         except BaseException as exc:
             self._escape(exc, "setString")
-            raise
-
-    def get_integer(self, vrs: list[int]) -> list[int]:
-        try:
-            self._fail(f"getInteger: this FMU has no Integer variables (value references {list(vrs)})")
-        except BaseException as exc:
-            self._escape(exc, "getInteger")
-            raise
-
-    def set_integer(self, vrs: list[int], values: list[int]) -> None:
-        try:
-            self._fail(f"setInteger: this FMU has no Integer variables (value references {list(vrs)})")
-        except BaseException as exc:
-            self._escape(exc, "setInteger")
             raise

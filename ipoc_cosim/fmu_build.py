@@ -2,15 +2,18 @@
 modelDescription.xml, and validate them (fmpy's validator, project checks, fmu-manipulation-toolbox).
 
 FMI 2.0 co-simulation. The slaves come from the templates in ``fmu_src/`` at the repository root:
-``ipoc_plant_fmu.py`` and ``pdc_controller_fmu.py``. For each FMU the builder
+``ipoc_plant_fmu.py`` and ``pdc_controller_fmu.py``, and share the support module ``fmu_src/_fmu_support.py``
+(setup, FMI state, error reporting, pythonfmu 0.7 workarounds). For each FMU the builder
 
 1. copies ``plant.py``, ``memberships.py`` and ``pdc.py`` of this package into a private package
    ``_ipoc_kernels_<8 hex of their SHA-256>`` (same content, same name: FMUs built from the same kernels
    share it safely in one process; different versions never collide; the host's ``ipoc_cosim`` is never
-   used by an FMU), bundled in the FMU's ``resources/``;
+   used by an FMU), bundled in the FMU's ``resources/``, and the support module the same way, as
+   ``_ipoc_fmu_support_<8 hex of its SHA-256>.py``;
 2. renders the template: class renamed to the model name (``IpocPlant``, ``PdcTheorem1`` ...), the kernel
-   package name and the start values (JSON) written into its configuration block, saved under a module name
-   unique to its content (``_fmu_<model>_<8 hex>``; pythonfmu imports a slave module once per process);
+   package and support module names and the start values (JSON) written into its configuration block, saved
+   under a module name unique to its content (``_fmu_<model>_<8 hex>``; pythonfmu imports a slave module once
+   per process);
 3. builds with ``pythonfmu.builder.FmuBuilder`` (``needsExecutionTool="false"``), restoring ``sys.path`` and
    ``sys.modules`` afterwards;
 4. rewrites modelDescription.xml inside the archive (see :func:`fix_model_description`) and validates the
@@ -44,8 +47,8 @@ from .params import PAPER, Params
 __all__ = [
     "PLANT_MODEL_NAME", "PLANT_INPUTS", "PLANT_OUTPUTS", "PLANT_PARAMETERS", "CONTROLLER_INPUTS",
     "CONTROLLER_OUTPUTS", "CONTROLLER_PARAMETERS", "K_NAMES", "Q_NAMES", "BOUND_NAMES", "DEFAULT_EXPERIMENT",
-    "FmuBuildError", "kernel_package", "controller_model_name", "build_plant_fmu", "build_controller_fmu",
-    "build_all", "fix_model_description", "validate_fmu", "fmutool_check",
+    "FmuBuildError", "kernel_package", "support_module", "controller_model_name", "build_plant_fmu",
+    "build_controller_fmu", "build_all", "fix_model_description", "validate_fmu", "fmutool_check",
 ]
 
 PLANT_MODEL_NAME = "IpocPlant"
@@ -72,6 +75,11 @@ _KERNEL_INIT = ('"""Private copy of ipoc_cosim\'s scalar kernels (plant.py, memb
                 'FMU.\n\nThe package name carries a hash of the three files: it never collides with another '
                 'version."""\n')
 _KERNEL_ALLOWED_IMPORTS = frozenset({"__future__", "math", "numpy"})
+SUPPORT_FILE = "_fmu_support.py"
+SUPPORT_PREFIX = "_ipoc_fmu_support_"
+#: The support module talks to pythonfmu and the interpreter (reference counts): standard library and pythonfmu.
+_SUPPORT_ALLOWED_IMPORTS = frozenset({"__future__", "ctypes", "importlib", "json", "math", "os", "sys", "types",
+                                      "typing", "xml", "pythonfmu"})
 _CONFIG_BLOCK = re.compile(r"^# --- build-time configuration.*?^# --- end of build-time configuration ---\n",
                            re.S | re.M)
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -180,22 +188,44 @@ def kernel_package() -> tuple[str, dict[str, bytes]]:
     return f"_ipoc_kernels_{digest.hexdigest()[:8]}", files
 
 
+def support_module() -> tuple[str, bytes]:
+    """The support module shared by the slaves: its name ``_ipoc_fmu_support_<8 hex>`` and content.
+
+    The hash covers the content of ``fmu_src/_fmu_support.py``. Raises :class:`FmuBuildError` if it imports
+    anything but the standard modules it needs and pythonfmu.
+    """
+    path = _FMU_SRC / SUPPORT_FILE
+    if not path.is_file():
+        raise FmuBuildError(f"FMU support module not found: {path} (the builder needs the fmu_src/ directory "
+                            f"of the source tree)")
+    data = path.read_bytes()
+    _check_imports(SUPPORT_FILE, data, _SUPPORT_ALLOWED_IMPORTS, (),
+                   "the FMU support module may import only " + ", ".join(sorted(_SUPPORT_ALLOWED_IMPORTS)))
+    return f"{SUPPORT_PREFIX}{hashlib.sha256(data).hexdigest()[:8]}", data
+
+
 def _check_kernel_imports(name: str, data: bytes) -> None:
-    siblings = {Path(n).stem for n in KERNEL_FILES}
+    _check_imports(name, data, _KERNEL_ALLOWED_IMPORTS, [Path(n).stem for n in KERNEL_FILES],
+                   f"the FMU kernels may import only math, numpy and each other ({', '.join(KERNEL_FILES)})")
+
+
+def _check_imports(name: str, data: bytes, allowed: Iterable[str], siblings: Iterable[str], rule: str) -> None:
+    """Raise FmuBuildError if ``data`` (Python source) imports a top-level module outside ``allowed``, or
+    a relative one other than ``from .<sibling> import``."""
+    allowed, siblings = frozenset(allowed), frozenset(siblings)
     for node in ast.walk(ast.parse(data, filename=name)):
         if isinstance(node, ast.Import):
             mods = [a.name.split(".")[0] for a in node.names]
-            bad = [m for m in mods if m not in _KERNEL_ALLOWED_IMPORTS]
+            bad = [m for m in mods if m not in allowed]
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 bad = [] if node.level == 1 and (node.module or "") in siblings else [f"{'.' * node.level}{node.module or ''}"]
             else:
-                bad = [] if (node.module or "").split(".")[0] in _KERNEL_ALLOWED_IMPORTS else [node.module or ""]
+                bad = [] if (node.module or "").split(".")[0] in allowed else [node.module or ""]
         else:
             continue
         if bad:
-            raise FmuBuildError(f"kernel {name} imports {', '.join(bad)}: the FMU kernels may import only math, "
-                                f"numpy and each other ({', '.join(KERNEL_FILES)})")
+            raise FmuBuildError(f"{name} imports {', '.join(bad)}: {rule}")
 
 
 def _template(name: str) -> str:
@@ -206,10 +236,12 @@ def _template(name: str) -> str:
     return path.read_text(encoding="utf-8")
 
 
-def _render(template: str, template_class: str, model_name: str, kernels: str, config: Mapping[str, Any]) -> str:
+def _render(template: str, template_class: str, model_name: str, kernels: str, support: str,
+            config: Mapping[str, Any]) -> str:
     """Template with its class renamed and its configuration block replaced."""
     block = ("# --- build-time configuration (written by ipoc_cosim.fmu_build) ---\n"
              f"KERNELS = {kernels!r}\n"
+             f"SUPPORT = {support!r}\n"
              f"CONFIG = {json.dumps(config, allow_nan=False, sort_keys=True)!r}\n"
              "# --- end of build-time configuration ---\n")
     text, n = _CONFIG_BLOCK.subn(lambda _: block, template)
@@ -279,8 +311,10 @@ def _build(template_name: str, model_name: str, config: dict[str, Any], spec: _S
     from pythonfmu.builder import FmuBuilder
 
     kernels, kernel_files = kernel_package()
+    support, support_data = support_module()
     config = dict(config, description=spec.description, version=_package_version())
-    script = _render(_template(template_name), _TEMPLATE_CLASS[template_name], model_name, kernels, config)
+    script = _render(_template(template_name), _TEMPLATE_CLASS[template_name], model_name, kernels, support,
+                     config)
     module = f"_fmu_{model_name.lower()}_{hashlib.sha256(script.encode()).hexdigest()[:8]}"
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
@@ -292,13 +326,15 @@ def _build(template_name: str, model_name: str, config: dict[str, Any], spec: _S
         kdir.mkdir(parents=True)
         for name, data in kernel_files.items():
             (kdir / name).write_bytes(data)
+        support_file = src / f"{support}.py"
+        support_file.write_bytes(support_data)
         script_file = src / f"{module}.py"
         script_file.write_text(script, encoding="utf-8")
         out = Path(tmp) / "out"
         out.mkdir()
         modules_before = set(sys.modules)
         try:
-            raw = Path(FmuBuilder.build_FMU(script_file, dest=out, project_files=[kdir],
+            raw = Path(FmuBuilder.build_FMU(script_file, dest=out, project_files=[kdir, support_file],
                                             needsExecutionTool=False, canHandleVariableCommunicationStepSize=True,
                                             canBeInstantiatedOnlyOncePerProcess=False))
         except Exception as exc:
@@ -309,7 +345,7 @@ def _build(template_name: str, model_name: str, config: dict[str, Any], spec: _S
             while str(src) in sys.path:
                 sys.path.remove(str(src))
             for name in set(sys.modules) - modules_before:
-                if name == module or name == kernels or name.startswith(kernels + "."):
+                if name in (module, kernels, support) or name.startswith(kernels + "."):
                     del sys.modules[name]
         with zipfile.ZipFile(raw) as zf:
             entries = [(info, zf.read(info)) for info in zf.infolist()]
@@ -587,8 +623,8 @@ def validate_fmu(path: "str | os.PathLike[str]") -> list[str]:
     """Problems found in an FMU built here (empty list: none). Runs ``fmpy.validation.validate_fmu`` and
     project checks: the expected variables (every K[r,c], s_min/s_max, Q[i,j] for a controller), their
     causality, units and descriptions, Outputs dependencies (plant: none; controller: the four inputs),
-    needsExecutionTool="false", DefaultExperiment 0-20 s / 1 ms, the bundled kernel package (named by the
-    hash of its content), the slave module and class the pythonfmu loader will look for, and the binaries.
+    needsExecutionTool="false", DefaultExperiment 0-20 s / 1 ms, the bundled kernel package and support
+    module (each named by the hash of its content), the slave module and class the pythonfmu loader will look for, and the binaries.
     """
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu as fmpy_validate
@@ -698,9 +734,23 @@ def _project_checks(md: Any, files: Mapping[str, bytes], names: set[str]) -> lis
                     problems.append(f"the kernel package {pkg} does not match the hash of its content")
             if f"resources/{pkg}/__init__.py" not in files:
                 problems.append(f"resources/{pkg}/__init__.py is missing")
+        problems += _support_checks(text, files)
     if f"binaries/linux64/{mid}.so" not in names and f"binaries/win64/{mid}.dll" not in names:
         problems.append(f"no binaries/<platform>/{mid} library")
     return problems
+
+
+def _support_checks(script: str, files: Mapping[str, bytes]) -> list[str]:
+    """The slave script names a bundled support module whose name is the hash of its content."""
+    m = re.search(rf"^SUPPORT = '({SUPPORT_PREFIX}[0-9a-f]{{8}})'$", script, re.M)
+    if m is None:
+        return ["the slave module does not name a bundled support module"]
+    data = files.get(f"resources/{m.group(1)}.py")
+    if data is None:
+        return [f"resources/{m.group(1)}.py is missing"]
+    if f"{SUPPORT_PREFIX}{hashlib.sha256(data).hexdigest()[:8]}" != m.group(1):
+        return [f"the support module {m.group(1)} does not match the hash of its content"]
+    return []
 
 
 def fmutool_check(path: "str | os.PathLike[str]", *, cli: bool = False) -> list[str]:

@@ -22,7 +22,8 @@ from ipoc_cosim import fmu_build
 from ipoc_cosim.design import Design
 from ipoc_cosim.fmu_build import (BOUND_NAMES, CONTROLLER_PARAMETERS, K_NAMES, PLANT_OUTPUTS, PLANT_PARAMETERS,
                                   FmuBuildError, build_controller_fmu, build_plant_fmu, controller_model_name,
-                                  fix_model_description, fmutool_check, kernel_package, validate_fmu)
+                                  fix_model_description, fmutool_check, kernel_package, support_module,
+                                  validate_fmu)
 from ipoc_cosim.params import PAPER, Params
 from ipoc_cosim.pdc import pdc_scalar
 from ipoc_cosim.plant import rk4_step_scalar
@@ -76,6 +77,33 @@ def test_each_fmu_has_unique_module_and_class_and_shares_the_kernels(built_fmus)
     assert len(modules) == len(built_fmus) and kernels == {expected_kernels}
 
 
+def test_every_fmu_carries_the_one_support_module(built_fmus):
+    """The slaves' shared support (fmu_src/_fmu_support.py) is bundled verbatim in every FMU under the name of
+    its hash, and the slave scripts name it and no longer carry its code."""
+    name, data = support_module()
+    assert data == (REPO / "fmu_src" / "_fmu_support.py").read_bytes()
+    assert name == f"_ipoc_fmu_support_{hashlib.sha256(data).hexdigest()[:8]}" and support_module() == (name, data)
+    for key, path in built_fmus.items():
+        with zipfile.ZipFile(path) as zf:
+            module = zf.read("resources/slavemodule.txt").decode().strip()
+            script = zf.read(f"resources/{module}.py").decode()
+            assert zf.read(f"resources/{name}.py") == data
+            assert [n for n in zf.namelist() if "_fmu_support" in n] == [f"resources/{name}.py"]
+        assert f"\nSUPPORT = {name!r}\n" in script
+        for shared in ("def give_back_references", "class _ExactReal", "class SlaveError", "def _import_kernel",
+                       "Py_IncRef"):
+            assert shared not in script
+        assert f"\n@_support.fmu_slave\nclass {MODEL_NAMES[key]}(Fmi2Slave):" in script
+
+
+def test_support_module_imports_are_restricted():
+    ok = b"import ctypes, json, os, sys\nfrom pythonfmu import Fmi2Slave\nfrom xml.etree.ElementTree import Element\n"
+    fmu_build._check_imports("ok.py", ok, fmu_build._SUPPORT_ALLOWED_IMPORTS, (), "rule")
+    for bad in (b"import numpy\n", b"from ipoc_cosim import plant\n", b"from . import plant\n"):
+        with pytest.raises(FmuBuildError, match="may import only"):
+            fmu_build._check_imports("bad.py", bad, fmu_build._SUPPORT_ALLOWED_IMPORTS, (), "may import only x")
+
+
 def test_kernel_package_name_is_the_hash_of_its_content():
     name, files = kernel_package()
     digest = hashlib.sha256()
@@ -98,7 +126,8 @@ def test_build_restores_sys_path_and_modules(tmp_path, designs):
     path_before, modules_before = list(sys.path), set(sys.modules)
     build_controller_fmu(designs["lqr"], tmp_path, model_name="PdcHygiene")
     assert sys.path == path_before
-    new = {m for m in set(sys.modules) - modules_before if m.startswith(("_fmu_", "_ipoc_kernels_"))}
+    new = {m for m in set(sys.modules) - modules_before
+           if m.startswith(("_fmu_", "_ipoc_kernels_", "_ipoc_fmu_support_"))}
     assert not new
 
 
@@ -184,14 +213,22 @@ def test_fmutool_console_script_finds_no_error(built_fmus):
     assert results == {k: [] for k in built_fmus}
 
 
-def _corrupt(src: Path, dest: Path, edit) -> Path:
+def _corrupt(src: Path, dest: Path, edit, member: str = "modelDescription.xml") -> Path:
+    """Copy of the FMU ``src`` at ``dest`` with the text of the archive member ``member`` passed through ``edit``."""
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
         for info in zin.infolist():
             data = zin.read(info)
-            if info.filename == "modelDescription.xml":
+            if info.filename == member:
                 data = edit(data.decode()).encode()
             zout.writestr(info, data)
     return dest
+
+
+def test_validator_reports_a_tampered_support_module(built_fmus, tmp_path):
+    name, _ = support_module()
+    bad = _corrupt(built_fmus["plant"], tmp_path / "IpocPlant.fmu", lambda text: text + "\n# edited\n",
+                   member=f"resources/{name}.py")
+    assert f"the support module {name} does not match the hash of its content" in validate_fmu(bad)
 
 
 def test_validators_report_broken_model_descriptions(built_fmus, tmp_path):
@@ -283,6 +320,7 @@ files = {m: getattr(sys.modules[m], "__file__", None) or "" for m in sys.modules
 print(json.dumps({"log": log, "cwd": os.getcwd(),
                   "ipoc_cosim_loaded": any(m == BLOCKED or m.startswith(BLOCKED + ".") for m in sys.modules),
                   "kernel_files": sorted(f for m, f in files.items() if m.startswith("_ipoc_kernels_")),
+                  "support_files": sorted(f for m, f in files.items() if m.startswith("_ipoc_fmu_support_")),
                   "from_checkout": sorted(f for f in files.values() if f and in_checkout(f)),
                   "path": sys.path}))
 '''
@@ -307,6 +345,7 @@ def test_fmus_run_from_elsewhere_without_the_source_checkout(built_fmus, designs
     assert Path(out["cwd"]) == work
     assert not out["ipoc_cosim_loaded"] and out["from_checkout"] == []
     assert out["kernel_files"] and all(str(REPO) not in f for f in out["kernel_files"])
+    assert len(out["support_files"]) == 1 and str(REPO) not in out["support_files"][0]
     d, p = designs["theorem2"], PAPER.params
     x, ref = PAPER.x0, []
     for _ in range(200):

@@ -195,3 +195,12 @@ def test_two_plant_builds_with_different_defaults_in_one_process(open_fmu, tmp_p
         assert b.get(*STATES) == list(rk4_step_scalar(P.m0, P.m1, P.l, 3.0, (0.0, 0.0, 0.1, 0.0), 0.0, 1e-3, 1))
     finally:
         b.free()
+
+
+def test_diverging_state_is_an_error_not_a_crash(open_fmu):
+    # |dphi| = 1e160: dphi^2 overflows inside the first RK4 sub-step (math.sin(inf) would raise ValueError)
+    p = open_fmu("plant").init(dphi0=1e160)
+    expect_error(p.slave.doStep, 0.0, 1e-3)
+    assert "the state became non-finite in the step from t = 0.0 s" in p.log_text()
+    expect_error(p.slave.doStep, 1e-3, 1e-3)
+    assert "doStep refused" in p.log_text()

@@ -3,7 +3,10 @@
 The hot-path functions (get/set/doStep) are the raw ctypes symbols of the FMU's
 shared library without argtypes; callers pass ready-made ctypes objects and check
 the returned fmi2Status integer themselves. Log messages from every instance go
-through one fmpy logger proxy and are kept per instance (last ``LOG_KEEP``).
+through one fmpy logger proxy and are kept per instance (last ``LOG_KEEP``), keyed
+on the componentEnvironment each instance gets at fmi2Instantiate (pythonfmu's
+wrapper passes it back with every message); an instance's log holds the messages
+of its current run only (cleared when the next run prepares it).
 """
 
 from __future__ import annotations
@@ -41,6 +44,10 @@ from .errors import SystemError_
 LOG_KEEP = 50
 STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
 _LEVELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+_FAILURE_LEVELS = ("[ERROR]", "[FATAL]")
+#: pythonfmu's wrapper logs this (with fmi2Fatal) for any Python exception; it carries no reason ("unknown
+#: error") when the slave had queued a log message first, which is how a slave reports its own reason.
+_PYTHONFMU_GENERIC = "Fatal py exception encountered:"
 
 # value kinds: R = fmi2Real, I = fmi2Integer (Integer, Enumeration), B = fmi2Boolean, S = fmi2String
 KIND_OF_TYPE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}
@@ -344,15 +351,20 @@ class Slave:
             self.state = "fatal"
 
     def prepare(self) -> None:
-        """Bring the instance to the freshly-instantiated state: fmi2Reset, or a new instance."""
+        """Bring the instance to the freshly-instantiated state: fmi2Reset, or a new instance.
+
+        The log then holds only what the new run logs (and, on a fresh instance, its instantiation):
+        messages of an earlier run, e.g. the error that made it fatal, must not pass for this run's.
+        """
         _install_logger_proxy()
+        if self.state != "fresh":
+            self.log.clear()
         if self.fmu is None:
             self.instantiate()
         elif self.state == "fatal":
             self._abandon()
             self.instantiate()
         elif self.state != "fresh":
-            self.log.clear()
             if self._raw("fmi2Reset")(self.component) > 1:
                 self._abandon()
                 self.instantiate()
@@ -412,7 +424,24 @@ class Slave:
         """The latest log message on one line, or a placeholder."""
         if not self.log:
             return "no FMU log message"
-        return " | ".join(line.strip() for line in self.log[-1].splitlines() if line.strip())
+        return _one_line(self.log[-1])
+
+    def failure_message(self) -> str:
+        """Why the instance failed, on one line: its latest ERROR/FATAL message that says something.
+
+        pythonfmu's generic fmi2Fatal text ("Fatal py exception encountered: … unknown error"), logged after
+        the slave's own ERROR message, is passed over for that message; without any ERROR/FATAL message,
+        the latest message (:meth:`last_message`).
+        """
+        failures = [line for line in reversed(self.log) if line.startswith(_FAILURE_LEVELS)]
+        for line in failures:
+            if not (_PYTHONFMU_GENERIC in line and line.rstrip().endswith("unknown error")):
+                return _one_line(line)
+        return _one_line(failures[0]) if failures else self.last_message()
+
+
+def _one_line(message: str) -> str:
+    return " | ".join(line.strip() for line in message.splitlines() if line.strip())
 
 
 def _unset(*_args: Any) -> int:

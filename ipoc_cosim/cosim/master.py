@@ -318,7 +318,7 @@ class Master:
             slave.instantiate()
         except FmiCallFailed:
             raise CosimError(
-                f"{slave.name} failed at t={self.start_time:g} s: fmi2Instantiate failed — {slave.last_message()}",
+                f"{slave.name} failed at t={self.start_time:g} s: fmi2Instantiate failed — {slave.failure_message()}",
                 instance=slave.name, time=self.start_time, status="fmi2Instantiate failed",
                 fmu_log=list(slave.log),
             ) from None
@@ -337,7 +337,7 @@ class Master:
         return [archive.unzipdir for archive in self._archives.values()]
 
     def fmu_log(self, instance: str) -> list[str]:
-        """The last log messages of ``instance`` (oldest first)."""
+        """The log messages of ``instance`` in its latest run (the last ``LOG_KEEP``, oldest first)."""
         return list(self._slaves[self._index(instance)].log)
 
     def run(
@@ -646,7 +646,7 @@ class Master:
             elif exc.phase == "post":
                 t = self.start_time + (self._steps_done(t) + 1) * self.step
         label = f"{function} returned {status_name(status)}"
-        message = f"{slave.name} failed at t={t:g} s: {label} — {slave.last_message()}"
+        message = f"{slave.name} failed at t={t:g} s: {label} — {slave.failure_message()}"
         return CosimError(message, instance=slave.name, time=t, status=label, fmu_log=list(slave.log))
 
     def _steps_done(self, t: float) -> int:
