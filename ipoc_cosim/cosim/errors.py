@@ -20,7 +20,7 @@ class CosimError(RuntimeError):
         instance: name of the failing instance, or None (e.g. interrupted by the user).
         time: communication point [s] at which the failure happened.
         status: what failed, e.g. "fmi2DoStep returned fmi2Discard".
-        fmu_log: the failing instance's last log messages (oldest first).
+        fmu_log: the failing instance's log messages of this run (at most LOG_KEEP of them, oldest first).
         result: the partial CosimResult (status "stopped"), or None if no run was started.
     """
 
