@@ -16,7 +16,7 @@ import numpy as np
 
 from . import reference
 from .atomic import atomic_write_text
-from .closed_loop import CONTROLLER, PLANT, closed_loop_system, trajectory_columns, x0_parameters  # noqa: F401
+from .closed_loop import PLANT, closed_loop_system, trajectory_columns, x0_parameters
 from .cosim import simulate
 from .design import Design
 from .fmu_build import build_all

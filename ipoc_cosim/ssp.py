@@ -38,7 +38,7 @@ from .atomic import atomic_write
 from .cosim.errors import SystemError_
 from .cosim.ssp import (MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE, SSD_NAME,
                         validate_ssd, validate_ssv)
-from .cosim.system import ALGORITHMS, Instance, ParameterValue, System, iter_parameter_items
+from .cosim.system import ALGORITHMS, Instance, ParameterValue, System, group_parameter_overrides
 
 __all__ = ["OSP_FILE", "export_ssp", "export_osp", "resolve_system", "validate_osp"]
 
@@ -68,7 +68,7 @@ def resolve_system(system_or_fmus: Any) -> System:
     if isinstance(system_or_fmus, System):
         return system_or_fmus
     if isinstance(system_or_fmus, (list, tuple)) and len(system_or_fmus) == 2:
-        from .experiment import closed_loop_system
+        from .closed_loop import closed_loop_system
 
         return closed_loop_system(system_or_fmus[0], system_or_fmus[1])
     raise SystemError_("export needs a System or a (plant FMU, controller FMU) pair, got "
@@ -109,12 +109,7 @@ def _convert(var: Any, value: Any, where: str) -> ParameterValue:
 def _members(system: System, parameters: ParameterOverrides | None) -> list[_Member]:
     from fmpy import read_model_description
 
-    overrides: dict[str, dict[str, ParameterValue]] = {}
-    names = [inst.name for inst in system.instances]
-    for inst, var, value in iter_parameter_items(parameters):
-        if inst not in names:
-            raise SystemError_(f"parameter overrides: unknown instance {inst!r}; instances: {', '.join(names)}")
-        overrides.setdefault(inst, {})[var] = value
+    overrides = group_parameter_overrides((inst.name for inst in system.instances), parameters)
     members: list[_Member] = []
     used: dict[str, bytes] = {}
     for inst in system.instances:

@@ -18,7 +18,7 @@ pytest.importorskip("libcosimpy")
 from ipoc_cosim import reference  # noqa: E402
 from ipoc_cosim.cosim import CosimResult, Instance, System, simulate  # noqa: E402
 from ipoc_cosim.cosim.errors import SystemError_  # noqa: E402
-from ipoc_cosim.experiment import closed_loop_system, x0_parameters  # noqa: E402
+from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters  # noqa: E402
 from ipoc_cosim.interop import libcosim  # noqa: E402
 from ipoc_cosim.params import PAPER, STATE_NAMES  # noqa: E402
 from ipoc_cosim.pdc import pdc  # noqa: E402
@@ -159,7 +159,7 @@ def test_in_process_run_equals_the_isolated_one(built_fmus, runs, tmp_path):
     together make an exit-time heap corruption possible (see ipoc_cosim.interop.libcosim)."""
     npz = tmp_path / "in_process.npz"
     code = ("import sys\n"
-            "from ipoc_cosim.experiment import closed_loop_system, x0_parameters\n"
+            "from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters\n"
             "from ipoc_cosim.interop import libcosim\n"
             "from ipoc_cosim.params import PAPER\n"
             "s = closed_loop_system(sys.argv[1], sys.argv[2], x0_parameters(PAPER.x0))\n"

@@ -12,7 +12,7 @@ from lxml import etree
 from ipoc_cosim.cosim import System, simulate
 from ipoc_cosim.cosim.errors import SystemError_
 from ipoc_cosim.cosim.ssp import NS, read_ssp, schema_dir, validate_ssd, validate_ssv
-from ipoc_cosim.experiment import closed_loop_system, x0_parameters
+from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
 from ipoc_cosim.interop.command import add_parser
 from ipoc_cosim.params import PAPER
 from ipoc_cosim.ssp import OSP_FILE, export_osp, export_ssp, validate_osp

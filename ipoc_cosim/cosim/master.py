@@ -32,7 +32,7 @@ from .errors import CosimError, CosimInterrupted, SystemError_
 from .fmu import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
 from .recorder import CosimResult, PathLike, Recorder, write_csv, write_npz
 from .schedule import Link, Op, Schedule, build_schedule
-from .system import ALGORITHMS, Connection, Instance, System, iter_parameter_items
+from .system import ALGORITHMS, Connection, Instance, System, group_parameter_overrides
 
 PROGRESS_EVERY = 1000  # macro steps between progress-bar updates
 _STEP_TOLERANCE = 1e-9  # relative tolerance for "the step divides the horizon"
@@ -434,11 +434,9 @@ class Master:
 
     def _merge_parameters(self, overrides: ParameterOverrides | None) -> list[dict[str, tuple[Variable, Any]]]:
         merged = [dict(d) for d in self._defaults]
-        for inst, name, value in iter_parameter_items(overrides):
-            if inst not in self.names:
-                raise SystemError_(f"parameter overrides: unknown instance {inst!r}; instances: {', '.join(self.names)}")
+        for inst, values in group_parameter_overrides(self.names, overrides).items():
             i = self._index(inst)
-            merged[i].update(self._resolve_parameters(i, {name: value}))
+            merged[i].update(self._resolve_parameters(i, values))
         return merged
 
     def _check_log_inputs(self, log_inputs: Sequence[str]) -> list[tuple[int, str]]:

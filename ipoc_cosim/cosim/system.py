@@ -329,3 +329,16 @@ def iter_parameter_items(params: Mapping[str, Mapping[str, ParameterValue]] | No
             raise SystemError_(f"parameter overrides for {inst!r} must be a mapping of variable -> value")
         for name, value in values.items():
             yield inst, name, value
+
+
+def group_parameter_overrides(
+    instance_names: Iterable[str], params: Mapping[str, Mapping[str, ParameterValue]] | None
+) -> dict[str, dict[str, ParameterValue]]:
+    """``{"inst": {"var": value}}`` checked against the instance names (one-line error naming the unknown one)."""
+    names = list(instance_names)
+    grouped: dict[str, dict[str, ParameterValue]] = {}
+    for inst, var, value in iter_parameter_items(params):
+        if inst not in names:
+            raise SystemError_(f"parameter overrides: unknown instance {inst!r}; instances: {', '.join(names)}")
+        grouped.setdefault(inst, {})[var] = value
+    return grouped

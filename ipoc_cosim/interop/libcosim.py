@@ -67,7 +67,7 @@ import numpy as np
 
 from ..cosim import CosimResult, System, count_steps
 from ..cosim.errors import SystemError_
-from ..cosim.system import iter_parameter_items
+from ..cosim.system import group_parameter_overrides
 
 __all__ = ["LibcosimError", "available", "version", "osp_schema", "run_system", "run_osp", "run_ssp"]
 
@@ -455,12 +455,8 @@ def _run_system(system: System, stop_time: float | None, step: float | None, sta
     start = start_time if start_time is not None else (system.start_time or 0.0)
     step_ns, start_ns = _step_ns(step), _time_ns(start, "start_time")
     n_steps = count_steps(float(start), float(stop), float(step))
-    overrides: dict[str, dict[str, Any]] = {}
     names = [inst.name for inst in system.instances]
-    for inst, var, value in iter_parameter_items(parameters):
-        if inst not in names:
-            raise SystemError_(f"parameter overrides: unknown instance {inst!r}; instances: {', '.join(names)}")
-        overrides.setdefault(inst, {})[var] = value
+    overrides = group_parameter_overrides(names, parameters)
 
     with tempfile.TemporaryDirectory(prefix="ipoc_libcosim_fmus_") as tmp:
         run = _Run(_lib().cosim_execution_create(start_ns, step_ns), "a fixed-step execution")
