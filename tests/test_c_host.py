@@ -15,12 +15,14 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
+import memcheck
 from ipoc_cosim.interop.native import embedding_environment, libpython_path
 from ipoc_cosim.pdc import pdc
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
 SOURCE = Path(__file__).resolve().parent / "c_host" / "fmu_host.c"
+HEAP_CHECKS = "glibc.malloc.tcache_count=0:glibc.malloc.mxfast=0"
 STATES = np.array([
     [0.0, 0.0, np.pi / 6, 0.0],
     [0.1, -0.2, 0.3, 0.4],
@@ -58,7 +60,9 @@ def environment():
     return env
 
 
-def _run(host: Path, env, fmu: Path, folder: Path, states) -> subprocess.CompletedProcess:
+def _host_args(host: Path, env, fmu: Path, folder: Path, states) -> tuple[list[str], dict[str, str]]:
+    """Extract ``fmu`` into ``folder``; the host's command line and a clean environment for it: only what
+    the README says a non-Python importer needs (plus PATH)."""
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(folder)
     md = read_model_description(str(fmu))
@@ -67,9 +71,20 @@ def _run(host: Path, env, fmu: Path, folder: Path, states) -> subprocess.Complet
     args = [str(host), str(env.libpython), str(lib), (folder / "resources").resolve().as_uri(), md.guid,
             *(str(vr[n]) for n in ("x_d", "dx_d", "phi", "dphi", "u"))]
     args += [repr(float(v)) for row in states for v in row]
-    # a clean environment: only what the README says a non-Python importer needs (plus PATH)
-    child_env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), **env.env()}
-    return subprocess.run(args, capture_output=True, text=True, timeout=120, env=child_env, cwd=folder)
+    return args, {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), **env.env()}
+
+
+def _run(host: Path, env, fmu: Path, folder: Path, states) -> list[subprocess.CompletedProcess]:
+    """Run the host twice on one extracted FMU: once compiling the slave's .pyc files, once loading them.
+
+    The two runs lay out the heap differently, and glibc tunables send freed blocks to the unsorted bin, whose
+    links a use-after-free corrupts visibly; pythonfmu's use-after-free at exit (see fmu_host.c) aborted
+    runs like these now and then. The memcheck test below is the deterministic check.
+    """
+    args, child_env = _host_args(host, env, fmu, folder, states)
+    child_env["GLIBC_TUNABLES"] = HEAP_CHECKS
+    return [subprocess.run(args, capture_output=True, text=True, timeout=120, env=child_env, cwd=folder)
+            for _ in range(2)]
 
 
 def test_environment_description(environment):
@@ -81,18 +96,32 @@ def test_environment_description(environment):
 
 @pytest.mark.parametrize("key", ["theorem2", "theorem1", "lqr"])
 def test_c_host_reads_the_pdc_law(host, environment, built_fmus, designs, key, tmp_path):
-    proc = _run(host, environment, built_fmus[key], tmp_path / "fmu", STATES)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    rows = [line.split() for line in proc.stdout.splitlines() if line.startswith("u ")]
-    assert len(rows) == len(STATES)
-    got = np.array([[float(v) for v in r[1:]] for r in rows])
-    assert np.array_equal(got[:, :4], STATES)          # the states went through unchanged
     d = designs[key]
     expected = pdc(d.K, d.bounds, d.params.m0, d.params.m1, STATES)
-    assert np.max(np.abs(got[:, 4] - expected)) <= 1e-12
+    for proc in _run(host, environment, built_fmus[key], tmp_path / "fmu", STATES):
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        rows = [line.split() for line in proc.stdout.splitlines() if line.startswith("u ")]
+        assert len(rows) == len(STATES)
+        got = np.array([[float(v) for v in r[1:]] for r in rows])
+        assert np.array_equal(got[:, :4], STATES)          # the states went through unchanged
+        assert np.max(np.abs(got[:, 4] - expected)) <= 1e-12
 
 
 def test_c_host_gets_an_error_status_for_a_bad_input(host, environment, built_fmus, tmp_path):
-    proc = _run(host, environment, built_fmus["theorem2"], tmp_path / "fmu", [[0.0, 0.0, float("nan"), 0.0]])
-    assert proc.returncode == 1                         # an FMI error status, not a crash
-    assert "fmi2SetReal returned status" in proc.stderr and "must be finite" in proc.stderr
+    for proc in _run(host, environment, built_fmus["theorem2"], tmp_path / "fmu", [[0.0, 0.0, float("nan"), 0.0]]):
+        assert proc.returncode == 1, proc.stderr[-3000:]    # an FMI error status, not a crash
+        assert "fmi2SetReal returned status" in proc.stderr and "must be finite" in proc.stderr
+
+
+def test_c_host_exits_without_touching_freed_memory(host, environment, built_fmus, tmp_path):
+    """Memcheck sees every access to a freed block, whatever the heap layout.
+
+    The pythonfmu 0.7 binary resets its static interpreter state in a library destructor after that state's
+    own C++ destructor has freed it; the host must release the state (finalizePythonInterpreter) first.
+    """
+    args, child_env = _host_args(host, environment, built_fmus["theorem2"], tmp_path / "fmu", STATES[:1])
+    proc = memcheck.run(args, env=child_env, cwd=tmp_path / "fmu")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.startswith("u ")
+    errors = memcheck.exit_time_errors(proc.stderr)
+    assert errors == [], "\n\n".join(errors)[:3000]

@@ -39,6 +39,7 @@ from fmpy.model_description import (
     read_model_description,
 )
 
+from . import pythonfmu_exit
 from .errors import SystemError_
 
 LOG_KEEP = 50
@@ -406,9 +407,14 @@ class Slave:
         self.check(_SETTERS[var.kind], self.set[var.kind](self.component, vr, c_size_t(1), buffer))
 
     def close(self) -> None:
-        """fmi2FreeInstance (not after fmi2Fatal), unload the library, forget the log entry."""
+        """fmi2FreeInstance (not after fmi2Fatal), unload the library, forget the log entry.
+
+        A pythonfmu binary's interpreter state is released first (:mod:`.pythonfmu_exit`): dlclose never
+        unloads it, and left to the exit-time destructors it is freed twice.
+        """
         try:
             if self.fmu is not None:
+                pythonfmu_exit.release(self.fmu.dll)
                 if self.state == "fatal":
                     self._abandon()
                 else:

@@ -43,9 +43,9 @@ pythonfmu 0.7 FMUs:
 * after a failed run the execution cannot be destroyed safely (libcosim would call fmi2Terminate and
   fmi2FreeInstance on an instance that returned fmi2Fatal): in-process it is leaked;
 * the FMU libraries stay mapped until the process exits (pythonfmu's binaries carry STB_GNU_UNIQUE symbols,
-  which make dlclose a no-op), and in a process where libcosim and fmpy have both run the same FMUs the
-  exit-time destructors sometimes find a corrupted heap (about 1 exit in 20 in our runs, glibc's
-  "corrupted double-linked list"; root cause not pinned down). The child leaves with os._exit.
+  which make dlclose a no-op), and their exit-time destructors free pythonfmu's interpreter state twice
+  (:mod:`ipoc_cosim.cosim.pythonfmu_exit`); libcosim frees its instances itself, so the release cannot be
+  timed from outside. The child leaves with os._exit, skipping those destructors.
 
 The price is a process start (0.3–0.5 s here). ``isolate=False`` runs in the calling process.
 """

@@ -12,6 +12,12 @@
  * FMI error, 2 on bad arguments, 3 if a library or symbol cannot be loaded.
  * The embedded interpreter needs PYTHONHOME (the base installation) and PYTHONPATH (a site-packages
  * directory with numpy) in the environment.
+ *
+ * Before it exits the host calls the binary's finalizePythonInterpreter() (exported by pythonfmu 0.7): the
+ * binary keeps its interpreter state in a static shared_ptr whose C++ destructor runs first at exit, and
+ * then the library's __attribute__((destructor)) resets the same, already destroyed pointer -- a
+ * use-after-free that can corrupt the heap ("free(): corrupted unsorted chunks"). dlclose() does not help:
+ * the binary defines GNU unique symbols, so glibc never unloads it. Reset early, both find it empty.
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -33,12 +39,23 @@ static void host_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     va_end(args);
 }
 
+typedef void release_state_type(void);
+static release_state_type *release_state = NULL; /* pythonfmu's finalizePythonInterpreter, if exported */
+
+/* the end of the process once the FMU's binary is loaded: release pythonfmu's state, then exit */
+static void finish(int status)
+{
+    if (release_state != NULL)
+        release_state();
+    exit(status);
+}
+
 static void *symbol(void *lib, const char *name)
 {
     void *p = dlsym(lib, name);
     if (p == NULL) {
         fprintf(stderr, "fmu_host: symbol %s not found: %s\n", name, dlerror());
-        exit(3);
+        finish(3);
     }
     return p;
 }
@@ -49,7 +66,7 @@ static double number(const char *text)
     double v = strtod(text, &end);
     if (end == text || *end != '\0') {
         fprintf(stderr, "fmu_host: not a number: %s\n", text);
-        exit(2);
+        finish(2);
     }
     return v;
 }
@@ -59,7 +76,7 @@ static double number(const char *text)
         fmi2Status s_ = (call);                                             \
         if (s_ > fmi2Warning) {                                             \
             fprintf(stderr, "fmu_host: %s returned status %d\n", what, s_); \
-            return 1;                                                       \
+            finish(1);                                                      \
         }                                                                   \
     } while (0)
 
@@ -87,6 +104,7 @@ int main(int argc, char **argv)
     fmi2GetRealTYPE *get_real = (fmi2GetRealTYPE *)symbol(fmu, "fmi2GetReal");
     fmi2TerminateTYPE *terminate = (fmi2TerminateTYPE *)symbol(fmu, "fmi2Terminate");
     fmi2FreeInstanceTYPE *free_instance = (fmi2FreeInstanceTYPE *)symbol(fmu, "fmi2FreeInstance");
+    *(void **)(&release_state) = dlsym(fmu, "finalizePythonInterpreter"); /* optional: NULL if absent */
 
     fmi2ValueReference inputs[4];
     for (int i = 0; i < 4; ++i)
@@ -97,7 +115,7 @@ int main(int argc, char **argv)
     fmi2Component c = instantiate("c_host", fmi2CoSimulation, argv[4], argv[3], &callbacks, fmi2False, fmi2True);
     if (c == NULL) {
         fprintf(stderr, "fmu_host: fmi2Instantiate failed\n");
-        return 1;
+        finish(1);
     }
     CHECK(setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment");
     CHECK(enter(c), "fmi2EnterInitializationMode");
@@ -112,6 +130,5 @@ int main(int argc, char **argv)
     }
     CHECK(terminate(c), "fmi2Terminate");
     free_instance(c);
-    fflush(stdout);
-    return 0;
+    finish(0);
 }
