@@ -135,5 +135,14 @@ def table(r: dict) -> list[str]:
         f"in_box, doStep; plant: setReal u, doStep, getReal). A call into a pythonfmu FMU whose Python side does "
         f"nothing costs {r['fmi_call_floor_us']:.2f} µs here, so the FMI layer alone is ≈ "
         f"{8 * r['fmi_call_floor_us']:.1f} µs a step, against {1e6 / r['in_process']:.1f} µs for the whole "
-        f"in-process step.",
+        f"in-process step. {_budget(r)}",
     ]
+
+
+def _budget(r: dict) -> str:
+    """What the ≤ 2× FMI-overhead target leaves per step once the FMI calls and the kernels are paid (µs)."""
+    own, floor = 1e6 / r["in_process"], 8 * r["fmi_call_floor_us"]
+    step = 1e6 / r["master_gauss-seidel"]
+    return (f"≤ 2× allows {2 * own:.1f} µs a step; the FMI calls and the kernels alone take {floor + own:.1f} µs, "
+            f"which leaves {2 * own - floor - own:.1f} µs for the rest (the master's loop and log row, the slaves' "
+            f"Python dispatch), and the rest takes {step - floor - own:.1f} µs.")
