@@ -23,9 +23,11 @@ FORMAT = "ipoc-cosim-design/1"
 
 @dataclass(frozen=True)
 class Certificate:
-    """Smallest eigenvalue of every LMI re-evaluated in numpy at the returned point, minus its required margin.
+    """Smallest eigenvalue of every LMI block re-evaluated in numpy at the returned point.
 
-    margins: name → value (>= 0 means satisfied); ``ok`` iff every margin >= -tol.
+    margins: name → that eigenvalue (> 0: the strict LMI holds); ``ok`` iff every margin > -tol (tol = 0 for
+    the LMI designs: strict). The solver is asked for ≥ 1e-6 (``lmi.MARGIN``), so a certified design
+    has margins well above 0.
     """
 
     margins: dict[str, float]
@@ -41,7 +43,7 @@ class Certificate:
 
     @property
     def ok(self) -> bool:
-        return all(v >= -self.tol for v in self.margins.values())
+        return all(v > -self.tol for v in self.margins.values())
 
 
 @dataclass(frozen=True)

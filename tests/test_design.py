@@ -50,3 +50,14 @@ def test_level_set_extent(designs):
     x *= np.sqrt(c / np.einsum("ni,ij,nj->n", x, d.Q, x))[:, None]
     assert np.max(np.abs(x[:, 2])) <= phi * (1 + 1e-12) and np.max(np.abs(x[:, 2])) > 0.95 * phi
     assert phi >= abs(x0[2]) and inside == (phi <= math.pi / 3 and dphi <= 6.0)
+
+
+def test_certificate_is_strict():
+    """The LMIs are strict (Z > 0, the rule LMIs < 0): a zero eigenvalue is not certified; tol widens it."""
+    from ipoc_cosim.design import Certificate
+
+    assert Certificate({"a": 1e-6, "b": 3.0}, 0.0).ok
+    assert not Certificate({"a": 0.0, "b": 3.0}, 0.0).ok
+    assert not Certificate({"a": -1e-12}, 0.0).ok
+    assert Certificate({"a": -1e-12}, 1e-9).ok
+    assert Certificate({"a": 0.5, "b": -2.0}, 0.0).worst == "b"
