@@ -12,7 +12,9 @@
   - ``resources/*.fmu``, and per instance with start values ``resources/<instance>.ssv`` (an
     ``ssv:ParameterSet``) bound by ``ssd:ParameterBindings``.
 
-  The SSD and SSV documents are validated against the SSP 1.0 schemas fmpy ships before anything is written.
+  Before anything is written, every connection and start value is checked against the FMUs' modelDescriptions
+  by the master's own checks (:class:`~ipoc_cosim.cosim.wiring.Wiring`: variables exist, output -> input, same type, settable parameters), and the SSD
+  and SSV documents are validated against the SSP 1.0 schemas fmpy ships.
   :func:`ipoc_cosim.cosim.ssp.read_ssp` (``System.from_file``) reads the archive back.
 * :func:`export_osp` writes ``OspSystemStructure.xml`` (libcosim's own format, version 0.1) with the FMUs
   beside it: BaseStepSize, StartTime, EndTime, algorithm ``fixedStep``, the simulators with their
@@ -36,9 +38,11 @@ from typing import Any
 
 from .atomic import atomic_write
 from .cosim.errors import SystemError_
+from .cosim.fmu import ModelInterface
 from .cosim.ssp import (MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE, SSD_NAME,
                         validate_ssd, validate_ssv)
 from .cosim.system import ALGORITHMS, Instance, ParameterValue, System, group_parameter_overrides
+from .cosim.wiring import Wiring
 
 __all__ = ["OSP_FILE", "export_ssp", "export_osp", "resolve_system", "validate_osp"]
 
@@ -84,33 +88,12 @@ def _fmu_bytes(inst: Instance) -> bytes:
     return path.read_bytes()
 
 
-def _convert(var: Any, value: Any, where: str) -> ParameterValue:
-    """A start value checked against the FMU variable's type."""
-    kind = var.type
-    if kind == "Real" and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    if kind in ("Integer", "Enumeration"):
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        if isinstance(value, float) and value.is_integer():
-            return int(value)
-    if kind == "Boolean":
-        if isinstance(value, bool):
-            return value
-        if value in (0, 1):
-            return bool(value)
-        if isinstance(value, str) and value.strip().lower() in ("true", "false"):
-            return value.strip().lower() == "true"
-    if kind == "String" and isinstance(value, str):
-        return value
-    raise SystemError_(f"{where} is {kind}; cannot set it to {value!r}")
-
-
 def _members(system: System, parameters: ParameterOverrides | None) -> list[_Member]:
+    """Read every FMU's modelDescription and check the system against them before anything is written."""
     from fmpy import read_model_description
 
     overrides = group_parameter_overrides((inst.name for inst in system.instances), parameters)
-    members: list[_Member] = []
+    found: list[tuple[Instance, bytes, str, Any]] = []
     used: dict[str, bytes] = {}
     for inst in system.instances:
         data = _fmu_bytes(inst)
@@ -125,16 +108,15 @@ def _members(system: System, parameters: ParameterOverrides | None) -> list[_Mem
         if file_name in used and used[file_name] != data:
             file_name = _SAFE.sub("_", f"{inst.name}_{stem}") + ".fmu"
         used[file_name] = data
-        by_name = {v.name: v for v in md.modelVariables}
+        found.append((inst, data, file_name, md))
+    # the master's own checks (a Master builds the same Wiring), so an export refuses what simulate refuses
+    wiring = Wiring([inst.name for inst in system.instances],
+                    [ModelInterface.from_model_description(md) for *_, md in found], system.connections)
+    members = []
+    for i, (inst, data, file_name, md) in enumerate(found):
         values: dict[str, ParameterValue] = {}
-        for var_name, value in {**inst.parameters, **overrides.get(inst.name, {})}.items():
-            var = by_name.get(var_name)
-            where = f"parameter {inst.name}.{var_name}"
-            if var is None:
-                raise SystemError_(f"{where}: the FMU has no variable {var_name!r}")
-            if var.causality not in ("parameter", "input") or var.variability == "constant":
-                raise SystemError_(f"{where}: {var.causality} ({var.variability}) variables cannot be set")
-            values[var_name] = _convert(var, value, where)
+        for given in (inst.parameters, overrides.get(inst.name, {})):
+            values.update({k: v for k, (_, v) in wiring.resolve_parameters(i, given).items()})
         members.append(_Member(inst.name, data, file_name, md, values))
     return members
 
@@ -284,8 +266,9 @@ def export_ssp(system_or_fmus: Any, path: "str | os.PathLike[str]", *, step: flo
     step [s], stop_time [s], start_time [s] and algorithm ("gauss-seidel" / "jacobi") default to the system's
     (start 0, algorithm "gauss-seidel"); a step is required and must divide the horizon. parameters:
     ``{"instance": {"variable": value}}`` start values over the instances' own. name: the SSD/system name
-    (default: the file stem). The archive is written atomically, after its SSD and SSV documents pass the
-    SSP schemas (a :class:`SystemError_` lists the problems otherwise).
+    (default: the file stem). The archive is written atomically, after the connections and start values pass
+    the master's checks against the FMUs and its SSD and SSV documents pass the SSP schemas (else a one-line
+    :class:`SystemError_` naming the offender, and nothing is written).
     """
     system = resolve_system(system_or_fmus)
     step_, stop, start, alg = _check_experiment(

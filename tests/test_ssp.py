@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import zipfile
 from pathlib import Path
 
@@ -9,7 +10,8 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from ipoc_cosim.cosim import System, simulate
+from ipoc_cosim import cli
+from ipoc_cosim.cosim import Master, System, simulate
 from ipoc_cosim.cosim.errors import SystemError_
 from ipoc_cosim.cosim.ssp import NS, read_ssp, schema_dir, validate_ssd, validate_ssv
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
@@ -191,7 +193,7 @@ def test_osp_notes_a_gauss_seidel_system(system, tmp_path):
 def test_export_refuses_bad_input(system, tmp_path):
     with pytest.raises(SystemError_, match="does not divide"):
         export_ssp(system, tmp_path / "a.ssp", step=3e-3, stop_time=STOP)
-    with pytest.raises(SystemError_, match="no variable 'nope'"):
+    with pytest.raises(SystemError_, match="unknown parameter 'nope'; settable: m0, "):
         export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"plant": {"nope": 1.0}})
     with pytest.raises(SystemError_, match="cannot be set"):
         export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"plant": {"x_d": 1.0}})
@@ -269,3 +271,85 @@ def test_export_ssp_command_bad_input(built_fmus, tmp_path):
         _cli(["export-ssp", str(tmp_path / "nope.fmu"), str(built_fmus["theorem1"])])
     with pytest.raises(SystemError_, match="takes a plant FMU and a controller FMU"):
         _cli(["export-ssp", str(built_fmus["plant"])])
+
+
+# ---- connections and start values checked against the FMUs ----------------------------------------------------
+BAD_SYSTEMS = {
+    "unknown source": ({"controller.u -> plant.u": "controller.uu -> plant.u"}, {},
+                       "connection 'controller.uu -> plant.u': controller has no variable 'uu'; outputs: u, V, in_box"),
+    "unknown target": ({"controller.u -> plant.u": "controller.u -> plant.force"}, {},
+                       "connection 'controller.u -> plant.force': plant has no variable 'force'; inputs: u"),
+    "output to output": ({"plant.x_d -> controller.x_d": "plant.x_d -> controller.u"}, {},
+                         "connection 'plant.x_d -> controller.u': controller.u is an output, not an input; "
+                         "inputs: x_d, dx_d, phi, dphi"),
+    "input as source": ({"plant.x_d -> controller.x_d": "plant.u -> controller.x_d"}, {},
+                        "connection 'plant.u -> controller.x_d': plant.u is an input, not an output; "
+                        "outputs: x_d, dx_d, phi, dphi"),
+    "type mismatch": ({"controller.u -> plant.u": "controller.in_box -> plant.u"}, {},
+                      "connection 'controller.in_box -> plant.u': type mismatch, controller.in_box is Boolean "
+                      "but plant.u is Real"),
+    "unknown parameter": ({}, {"plant": {"phi00": 0.1}},
+                          "plant: unknown parameter 'phi00'; settable: m0, m1, l, g, x_d0, dx_d0, phi0, dphi0, h_max"),
+    "output as parameter": ({}, {"controller": {"V": 1.0}},
+                            "controller: 'V' is an output (continuous) and cannot be set; settable: K[1,1], "),
+    "connected input as parameter": ({}, {"plant": {"u": 1.0}},
+                                     "plant: input 'u' is connected and cannot be set; settable: m0, "),
+}
+
+
+def _bad_system_file(folder: Path, built_fmus, case: str) -> Path:
+    """The plant + Theorem 1 loop as a system file, with one connection replaced / start values added."""
+    replace, parameters, _ = BAD_SYSTEMS[case]
+    spec = closed_loop_system(built_fmus["plant"], built_fmus["theorem1"]).to_dict(folder)
+    spec["connections"] = [replace.get(c, c) for c in spec["connections"]]
+    assert len(spec["connections"]) == 5 and (not replace or set(replace.values()) <= set(spec["connections"]))
+    for inst in spec["instances"]:
+        inst["parameters"] = parameters.get(inst["name"], {})
+    path = folder / "system.json"
+    path.write_text(json.dumps(spec))
+    return path
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SYSTEMS))
+def test_export_checks_the_system_against_the_fmus(built_fmus, tmp_path, case):
+    """The export refuses what the master refuses, with the master's message, and writes nothing."""
+    system = System.from_json(_bad_system_file(tmp_path, built_fmus, case))
+    message = BAD_SYSTEMS[case][2]
+    with pytest.raises(SystemError_) as from_export:
+        export_ssp(system, tmp_path / "out.ssp", step=STEP, stop_time=STOP)
+    assert str(from_export.value).startswith(message)
+    with pytest.raises(SystemError_) as from_osp:
+        export_osp(system, tmp_path / "osp", step=STEP, stop_time=STOP)
+    assert str(from_osp.value) == str(from_export.value)
+    with pytest.raises(SystemError_) as from_master:
+        Master(system, step=STEP)
+    assert str(from_master.value) == str(from_export.value)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["system.json"]
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SYSTEMS))
+def test_export_ssp_command_checks_the_system_against_the_fmus(built_fmus, tmp_path, capsys, case):
+    source = _bad_system_file(tmp_path, built_fmus, case)
+    code = cli.main(["export-ssp", str(source), "--out", str(tmp_path / "out.ssp"),
+                     "--osp-dir", str(tmp_path / "osp")])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.out == "" and "Traceback" not in captured.err
+    last = captured.err.strip().splitlines()[-1]
+    assert last.startswith("ipoc-cosim export-ssp: error: " + BAD_SYSTEMS[case][2])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["system.json"]
+
+
+@pytest.mark.parametrize("item, message", [
+    ("plant.phi00=0.1", "plant: unknown parameter 'phi00'; settable: m0, "),
+    ("controller.u=0", "controller: 'u' is an output (continuous) and cannot be set; settable: K[1,1], "),
+    ("controller.region=maybe", "parameter controller.region is Boolean; cannot set it to 'maybe'"),
+])
+def test_export_ssp_command_checks_set_values(built_fmus, tmp_path, capsys, item, message):
+    out = tmp_path / "out.ssp"
+    code = cli.main(["export-ssp", str(built_fmus["plant"]), str(built_fmus["theorem1"]), "--out", str(out),
+                     "--set", item])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.out == "" and "Traceback" not in captured.err
+    assert captured.err.strip().splitlines()[-1].startswith("ipoc-cosim export-ssp: error: " + message)
+    assert list(tmp_path.iterdir()) == []

@@ -31,8 +31,9 @@ from typing import Any, Self
 from .errors import CosimError, CosimInterrupted, SystemError_
 from .fmu import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
 from .recorder import CosimResult, PathLike, Recorder, write_csv, write_npz
-from .schedule import Link, Op, Schedule, build_schedule
-from .system import ALGORITHMS, Connection, Instance, System, group_parameter_overrides
+from .schedule import Op, Schedule, build_schedule
+from .system import ALGORITHMS, Instance, System, group_parameter_overrides
+from .wiring import Wiring
 
 PROGRESS_EVERY = 1000  # macro steps between progress-bar updates
 _STEP_TOLERANCE = 1e-9  # relative tolerance for "the step divides the horizon"
@@ -78,30 +79,10 @@ def count_steps(start: float, stop: float, step: float) -> int:
     return int(n)
 
 
-def _article(word: str) -> str:
-    return "an" if word[:1] in "aeiou" else "a"
-
-
 def _check_log_every(log_every: Any) -> int:
     if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
         raise SystemError_(f"log_every must be an integer >= 1, got {log_every!r}")
     return log_every
-
-
-def _convert_value(var: Variable, value: Any, where: str) -> Any:
-    """Check a start value against the variable's type; return the value to set."""
-    kind = var.kind
-    if kind == "R" and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    if kind == "I" and isinstance(value, int) and not isinstance(value, bool):
-        return value
-    if kind == "I" and isinstance(value, float) and value.is_integer():
-        return int(value)
-    if kind == "B" and (isinstance(value, bool) or value in (0, 1)):
-        return bool(value)
-    if kind == "S" and isinstance(value, str):
-        return value
-    raise SystemError_(f"{where} is {var.type_name}; cannot set it to {value!r}")
 
 
 # ----------------------------------------------------------------------------------
@@ -236,10 +217,11 @@ class Master:
         try:
             archives = [self._archive(inst) for inst in system.instances]
             self.interfaces = [a.interface for a in archives]
-            self._links = [self._resolve(conn) for conn in system.connections]
-            self._connected = {(link.dst, link.input) for link in self._links}
+            self._wiring = Wiring(self.names, self.interfaces, system.connections)
+            self._links = self._wiring.links
             self._schedule: Schedule = build_schedule(self.names, self.interfaces, self._links)
-            self._defaults = [self._resolve_parameters(i, inst.parameters) for i, inst in enumerate(system.instances)]
+            self._defaults = [self._wiring.resolve_parameters(i, inst.parameters)
+                              for i, inst in enumerate(system.instances)]
             self._slaves = [Slave(inst.name, archive) for inst, archive in zip(system.instances, archives)]
             for slave in self._slaves:
                 self._instantiate(slave)
@@ -257,61 +239,6 @@ class Master:
         if key not in self._archives:
             self._archives[key] = open_fmu(inst.fmu, f"instance {inst.name!r}")
         return self._archives[key]
-
-    def _index(self, name: str) -> int:
-        if name not in self.names:
-            raise SystemError_(f"unknown instance {name!r}; instances: {', '.join(self.names)}")
-        return self.names.index(name)
-
-    def _resolve(self, conn: Connection) -> Link:
-        src, dst = self._index(conn.source_instance), self._index(conn.target_instance)
-        out = self._variable(src, conn.source_variable, "output", f"connection '{conn}'")
-        inp = self._variable(dst, conn.target_variable, "input", f"connection '{conn}'")
-        if out.kind == "S" or inp.kind == "S":
-            raise SystemError_(f"connection '{conn}': String variables cannot be connected")
-        if out.kind != inp.kind:
-            raise SystemError_(
-                f"connection '{conn}': type mismatch, {conn.source} is {out.type_name} but {conn.target} is {inp.type_name}"
-            )
-        return Link(src, out.name, dst, inp.name, out.kind)
-
-    def _variable(self, inst: int, name: str, causality: str, where: str) -> Variable:
-        iface = self.interfaces[inst]
-        allowed = iface.outputs if causality == "output" else iface.inputs
-        full = f"{self.names[inst]}.{name}"
-        var = iface.variables.get(name)
-        if var is None:
-            raise SystemError_(f"{where}: {self.names[inst]} has no variable {name!r}; "
-                               f"{causality}s: {iface.describe(allowed)}")
-        if var.causality != causality:
-            raise SystemError_(f"{where}: {full} is {_article(var.causality)} {var.causality}, not an {causality}; "
-                               f"{causality}s: {iface.describe(allowed)}")
-        return var
-
-    def _settable(self, inst: int) -> list[str]:
-        iface = self.interfaces[inst]
-        return [v.name for v in iface.variables.values()
-                if (v.causality == "parameter" and v.variability != "constant")
-                or (v.causality == "input" and (inst, v.name) not in self._connected)]
-
-    def _resolve_parameters(self, inst: int, values: Mapping[str, Any]) -> dict[str, tuple[Variable, Any]]:
-        iface = self.interfaces[inst]
-        resolved: dict[str, tuple[Variable, Any]] = {}
-        settable = self._settable(inst)
-        for name, value in values.items():
-            where = f"parameter {self.names[inst]}.{name}"
-            if name not in settable:
-                var = iface.variables.get(name)
-                if var is None:
-                    why = f"unknown parameter {name!r}"
-                elif (inst, name) in self._connected:
-                    why = f"input {name!r} is connected and cannot be set"
-                else:
-                    why = f"{name!r} is {_article(var.causality)} {var.causality} ({var.variability}) and cannot be set"
-                raise SystemError_(f"{self.names[inst]}: {why}; settable: {iface.describe(settable)}")
-            var = iface.variables[name]
-            resolved[name] = (var, _convert_value(var, value, where))
-        return resolved
 
     def _instantiate(self, slave: Slave) -> None:
         try:
@@ -338,7 +265,7 @@ class Master:
 
     def fmu_log(self, instance: str) -> list[str]:
         """The log messages of ``instance`` in its latest run (the last ``LOG_KEEP``, oldest first)."""
-        return list(self._slaves[self._index(instance)].log)
+        return list(self._slaves[self._wiring.index(instance)].log)
 
     def run(
         self,
@@ -435,8 +362,8 @@ class Master:
     def _merge_parameters(self, overrides: ParameterOverrides | None) -> list[dict[str, tuple[Variable, Any]]]:
         merged = [dict(d) for d in self._defaults]
         for inst, values in group_parameter_overrides(self.names, overrides).items():
-            i = self._index(inst)
-            merged[i].update(self._resolve_parameters(i, values))
+            i = self._wiring.index(inst)
+            merged[i].update(self._wiring.resolve_parameters(i, values))
         return merged
 
     def _check_log_inputs(self, log_inputs: Sequence[str]) -> list[tuple[int, str]]:
@@ -447,8 +374,8 @@ class Master:
             inst, dot, name = str(item).partition(".")
             if not dot or inst not in self.names:
                 raise SystemError_(f"log_inputs: {item!r} is not 'instance.input'; instances: {', '.join(self.names)}")
-            i = self._index(inst)
-            var = self._variable(i, name, "input", f"log_inputs {item!r}")
+            i = self._wiring.index(inst)
+            var = self._wiring.variable(i, name, "input", f"log_inputs {item!r}")
             if var.kind == "S":
                 raise SystemError_(f"log_inputs: {item} is a String input and cannot be logged as a number")
             if (i, name) in chosen:
@@ -535,7 +462,7 @@ class Master:
         ops: list[Op] = []
         for i, iface in enumerate(self.interfaces):
             for kind in ("R", "I", "B"):
-                names = tuple(u for u in iface.inputs if (i, u) in self._connected and iface.variables[u].kind == kind)
+                names = tuple(u for u in iface.inputs if self._wiring.is_connected(i, u) and iface.variables[u].kind == kind)
                 if names:
                     ops.append(Op("set", i, kind, names))
         return ops
