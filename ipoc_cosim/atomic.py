@@ -1,4 +1,5 @@
-"""Atomic file writes (temp file in the destination folder, fsync, rename): a reader never sees half a file.
+"""Atomic file writes (temp file in the destination folder, fsync, rename): a reader never sees half a file;
+and checks of output paths (a file, a folder) that commands run before any work.
 
 Standard library only, so every layer (design core, master, CLI) can use it.
 """
@@ -61,3 +62,46 @@ def _fsync_dir(folder: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+# ---- checking output paths before any work ----------------------------------------------------------
+
+def _check_creatable(folder: Path, what: str, path: Path) -> None:
+    """``folder`` exists as a writable folder, or its nearest existing ancestor is one (so it can be made)."""
+    existing = Path(os.path.abspath(folder))
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"{what} {path}: cannot create its folder, {existing} is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ValueError(f"{what} {path}: folder {existing} is not writable")
+
+
+def check_output_file(path: "str | os.PathLike[str]", what: str) -> Path:
+    """Check that ``path`` can be written as a file (not a folder; its folder exists or can be created).
+
+    ``what`` names the option in the one-line ``ValueError`` (e.g. ``"--csv"``); returns ``Path(path)``.
+    Nothing is created.
+    """
+    p = Path(path)
+    if not str(path).strip():
+        raise ValueError(f"{what}: empty path")
+    if p.is_dir():
+        raise ValueError(f"{what} {p}: is a folder, expected a file name")
+    _check_creatable(p.parent if str(p.parent) else Path("."), what, p)
+    return p
+
+
+def check_output_dir(path: "str | os.PathLike[str]", what: str) -> Path:
+    """Check that ``path`` can be used as an output folder (an existing folder, or creatable; not a file).
+
+    ``what`` names the option in the one-line ``ValueError`` (e.g. ``"--out"``); returns ``Path(path)``.
+    Nothing is created.
+    """
+    p = Path(path)
+    if not str(path).strip():
+        raise ValueError(f"{what}: empty path")
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"{what} {p}: exists and is not a folder")
+    _check_creatable(p, what, p)
+    return p

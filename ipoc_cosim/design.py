@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .atomic import atomic_write_text
+from .memberships import BITS
 from .params import Box, Params
 
 THEOREMS: tuple[str, ...] = ("theorem1", "theorem2", "lqr")
@@ -104,7 +105,7 @@ class Design:
         return self.options.get("name") or self.theorem
 
     def summary(self) -> str:
-        """A few lines for humans: feasibility, alpha, certificate margin, gains."""
+        """Lines for humans: feasibility, alpha, certificate margin, the 16 gains (public rule numbering)."""
         lines = [f"{self.name}: {self.theorem} on the {self.variant} T–S model, g = {self.params.g:g} m/s^2, "
                  f"solver {self.solver or '-'} ({self.status or '-'})"]
         extras = [f"{k} = {v:.6g}" for k, v in (("alpha", self.alpha), ("lambda", self.lam), ("mu", self.mu))
@@ -125,8 +126,9 @@ class Design:
                          f"({self.certificate.worst}) over {len(self.certificate.margins)} LMIs")
         if self.times:
             lines.append("  times: " + ", ".join(f"{k} {v:.3f} s" for k, v in self.times.items()))
-        lines.append("  K (rule 1, rule 16): " + np.array2string(self.K[0], precision=4) + ", "
-                     + np.array2string(self.K[15], precision=4))
+        lines.append("  K_r = [k_x_d, k_dx_d, k_phi, k_dphi] (u = -sum_r h_r K_r x), rule r = 1 + 8 b1 + 4 b2 + 2 b3 + b4:")
+        for r, (k, bits) in enumerate(zip(self.K, BITS), start=1):
+            lines.append(f"    rule {r:2d} (b1..b4 = {''.join(map(str, bits))}): " + "  ".join(f"{v:+11.5g}" for v in k))
         return "\n".join(lines)
 
     # ---- JSON -------------------------------------------------------------------------------------

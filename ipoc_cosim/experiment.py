@@ -15,9 +15,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import reference
-from .atomic import atomic_write_text
+from .atomic import atomic_write_text, check_output_dir
 from .closed_loop import PLANT, closed_loop_system, trajectory_columns, x0_parameters
-from .cosim import simulate
+from .cosim import count_steps, simulate
 from .design import Design
 from .fmu_build import build_all
 from .metrics import metrics
@@ -42,13 +42,30 @@ def _finite(v: float) -> float | None:
     return v if math.isfinite(v) else None
 
 
+def check_horizon(stop_time: float, step: float) -> int:
+    """The master's check of a run from t = 0: step finite > 0, stop finite, a whole number of steps.
+
+    Returns the number of macro steps; raises ValueError (one line) otherwise.
+    """
+    for name, v in (("step", step), ("stop_time", stop_time)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{name} must be a finite number of seconds, got {v!r}")
+    if step <= 0:
+        raise ValueError(f"step must be a finite number > 0 s, got {step!r}")
+    return count_steps(0.0, float(stop_time), float(step))
+
+
 def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_time: float = 20.0,
               step: float = 1e-3, algorithm: str = "gauss-seidel", params: Params | None = None,
               designs: Mapping[str, Design] | None = None, progress: bool | None = None) -> dict[str, Any]:
-    """Run the paper's experiment end to end; returns the summary written to ``out_dir/summary.json``."""
+    """Run the paper's experiment end to end; returns the summary written to ``out_dir/summary.json``.
+
+    The algorithm, the horizon (:func:`check_horizon`) and ``out_dir`` are checked before any design work.
+    """
     if algorithm not in ALGORITHM_SEMANTICS:
         raise ValueError(f"algorithm must be one of {', '.join(ALGORITHM_SEMANTICS)}, got {algorithm!r}")
-    out = Path(out_dir)
+    check_horizon(stop_time, step)
+    out = check_output_dir(out_dir, "out_dir")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     designs = dict(designs) if designs is not None else paper_designs(variant, params=params)

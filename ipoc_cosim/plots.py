@@ -23,17 +23,39 @@ LABELS = {"theorem1": "Theorem 1", "theorem2": "Theorem 2", "lqr": "LQR baseline
 
 
 def read_csv_columns(path: "str | Path") -> dict[str, np.ndarray]:
-    """A CSV in the FMI cross-check format → column name → array; names shortened to the variable part."""
+    """A CSV in the FMI cross-check format → column name → array; names shortened to the variable part.
+
+    Raises ValueError (one line naming the file) for a missing, non-text, ragged, non-numeric or data-less CSV.
+    """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"CSV file not found: {path}")
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows or not rows[0] or rows[0][0] != "time":
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.reader(f)
+            rows = [(reader.line_num, row) for row in reader if row]
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise ValueError(f"{path} is not a readable CSV text file: {exc}") from None
+    if not rows or rows[0][1][0] != "time":
         raise ValueError(f"{path} is not a result CSV (the first column must be 'time')")
-    data = np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
+    header, body = rows[0][1], rows[1:]
+    if not body:
+        raise ValueError(f"{path} has a header but no data rows")
+    for line, row in body:
+        if len(row) != len(header):
+            raise ValueError(f"{path} line {line}: {len(row)} field(s), the header has {len(header)}")
+    try:
+        data = np.array([row for _, row in body], dtype=float)
+    except ValueError:
+        for line, row in body:
+            for name, text in zip(header, row):
+                try:
+                    float(text)
+                except ValueError:
+                    raise ValueError(f"{path} line {line}, column {name!r}: not a number: {text!r}") from None
+        raise
     cols: dict[str, np.ndarray] = {}
-    for i, name in enumerate(rows[0]):
+    for i, name in enumerate(header):
         cols[name] = data[:, i]
         cols.setdefault(name.rsplit(".", 1)[-1], data[:, i])
     return cols

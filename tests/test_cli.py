@@ -40,6 +40,35 @@ def test_design_writes_json(tmp_path, capsys):
     assert d["theorem"] == "theorem2" and len(d["K"]) == 16
 
 
+def test_design_prints_all_16_gains_and_takes_a_name(tmp_path, capsys):
+    code, out, _ = run_cli(capsys, "design", "--alpha", "0.5", "--name", "fast_decay", "-o", str(tmp_path / "d.json"))
+    assert code == 0 and out.startswith("fast_decay: theorem2")
+    d = json.loads((tmp_path / "d.json").read_text())
+    assert d["options"]["name"] == "fast_decay"
+    rules = [line.split() for line in out.splitlines() if line.strip().startswith("rule ")]
+    assert [int(r[1]) for r in rules] == list(range(1, 17))
+    from ipoc_cosim.memberships import BITS
+    for r, row in enumerate(rules):
+        assert row[4].rstrip("):") == "".join(map(str, BITS[r]))   # 'rule 3 (b1..b4 = 0010): k k k k'
+        assert [float(v) for v in row[5:]] == pytest.approx(d["K"][r], rel=1e-4)
+    assert "K (rule 1, rule 16)" not in out
+
+
+def test_build_two_named_theorem2_designs_side_by_side(tmp_path, capsys):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    assert run_cli(capsys, "design", "--alpha", "0.5", "-o", str(a))[0] == 0
+    code, _, err = run_cli(capsys, "design", "--alpha", "0.3", "--mu", "200", "--region", "--name", "t2_region",
+                           "-o", str(b))
+    assert code == 0, err
+    code, out, err = run_cli(capsys, "build", "--design", str(a), "--design", str(b), "-o", str(tmp_path / "fmu"))
+    assert code == 0, err
+    assert sorted(p.name for p in (tmp_path / "fmu").glob("*.fmu")) == ["IpocPlant.fmu", "PdcT2Region.fmu",
+                                                                         "PdcTheorem2.fmu"]
+    lines = {line.split()[0]: line for line in out.splitlines()}
+    assert "alpha=0.5, lambda=7, certificate" in lines["a"] and "mu=" not in lines["a"]
+    assert "alpha=0.3, lambda=7, mu=200, region, certificate margin" in lines["b"]
+
+
 def test_design_infeasible_is_failure_not_usage(capsys):
     code, _, err = run_cli(capsys, "design", "--g", "0.3", "--alpha", "0.9")
     assert code == 1 and err.count("\n") == 1 and "infeasible" in err
@@ -97,6 +126,50 @@ def test_simulate_bad_input(tmp_path, capsys, fmus):
         code, _, err = run_cli(capsys, "simulate", *argv, "--quiet", "--csv", str(tmp_path / "o.csv"))
         assert code == 2, (argv, err)
         assert err.count("\n") == 1 and needle in err, (argv, err)
+
+
+def test_simulate_system_file_takes_x0(tmp_path, capsys, fmus):
+    plant, ctrl = fmus
+    system = tmp_path / "system.json"
+    system.write_text(json.dumps({
+        "instances": [{"name": "plant", "fmu": plant, "parameters": {"phi0": 0.1}}, {"name": "controller", "fmu": ctrl}],
+        "connections": [f"plant.{n} -> controller.{n}" for n in ("x_d", "dx_d", "phi", "dphi")]
+        + ["controller.u -> plant.u"]}))
+    csv = tmp_path / "o.csv"
+    code, _, err = run_cli(capsys, "simulate", str(system), "--x0", "0.01,0,0.2,0.3", "--stop", "0.01",
+                           "--csv", str(csv), "--quiet")
+    assert code == 0, err
+    from ipoc_cosim.plots import read_csv_columns
+    cols = read_csv_columns(csv)
+    assert [cols[n][0] for n in ("x_d", "dx_d", "phi", "dphi")] == [0.01, 0.0, 0.2, 0.3]
+
+
+def test_run_end_to_end(tmp_path, capsys):
+    out = tmp_path / "results"
+    code, text, err = run_cli(capsys, "run", "--out", str(out), "--stop", "4", "--step", "0.01", "--quiet")
+    assert code == 0, err
+    names = ("theorem1", "theorem2", "lqr")
+    table = [line for line in text.splitlines() if line.startswith("|")]
+    assert table[0].startswith("| design | peak abs x_d | paper |") and len(table) == 2 + len(names)
+    assert [row.split("|")[1].strip() for row in table[2:]] == list(names)
+    figures = [f"fig{i}_{n}.png" for i, n in ((2, "cart_position"), (3, "cart_velocity"), (4, "pendulum_angle"),
+                                              (5, "angular_velocity"), (6, "control_signal"))]
+    assert text.rstrip().endswith(f"wrote {out}/: " + ", ".join([f"{n}.csv" for n in names] + ["summary.json"]
+                                                                 + figures))
+    for f in [f"{n}.csv" for n in names] + ["summary.json"] + figures:
+        assert (out / f).stat().st_size > 0, f
+    assert sorted(p.name for p in (out / "fmu").glob("*.fmu")) == ["IpocPlant.fmu", "PdcLqr.fmu", "PdcTheorem1.fmu",
+                                                                   "PdcTheorem2.fmu"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["stop_time"], summary["step"], summary["variant"]) == (4.0, 0.01, "exact")
+    from ipoc_cosim.plots import read_csv_columns
+    for n in names:
+        d = summary["designs"][n]
+        assert d["macro_steps"] == 400 and d["max_deviation_from_reference"]["sampled_rk4"]["states"] <= 1e-12
+        cols = read_csv_columns(out / f"{n}.csv")
+        assert len(cols["time"]) == 401 and cols["time"][-1] == pytest.approx(4.0)
+        row = next(r for r in table if r.split("|")[1].strip() == n)
+        assert f"{d['metrics']['peak_xd']:.3g} m" in row and f"{d['metrics']['peak_u']:.3g} N" in row
 
 
 def test_usage_errors_exit_2(capsys):
