@@ -1,6 +1,8 @@
 """Sweeps through the FMUs: a 4x4 grid on a 2-worker local cluster equals the serial run, interrupted
-sweeps resume, diverging points are recorded as such, the reference engine agrees with the FMU engine, the
-`sweep` subcommand. The FMUs are built once per session; horizons are short (1-2 s) to keep this fast."""
+sweeps (also by Ctrl-C, serially and on a cluster) resume, diverging points are recorded as such, the
+reference engine agrees with the FMU engine, the workers ignore SIGINT, a busy Master outlives
+clear_cache until its batch ends, the `sweep` subcommand. The FMUs are built once per session; horizons
+are short (1-2 s) to keep this fast."""
 from __future__ import annotations
 
 import argparse
@@ -215,6 +217,87 @@ def test_different_settings_refused_then_fresh(uninterrupted, designs, sweep_fmu
     assert set(fresh.table()["controller"]) == {"lqr"}
 
 
+def test_ctrl_c_stores_what_finished_then_resumes(uninterrupted, designs, sweep_fmus, tmp_path):
+    """A KeyboardInterrupt after two batches: SweepInterrupted (a KeyboardInterrupt) with the report, the
+    tables written from the journal; the rerun completes to the uninterrupted table."""
+    from ipoc_cosim.sweep import SweepInterrupted
+
+    kw = _resume_args(designs, sweep_fmus)
+
+    def ctrl_c(done, total):
+        if done == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(SweepInterrupted) as err:
+        run_sweep(out_dir=tmp_path, serial=True, batch_size=2, on_batch=ctrl_c, **kw)
+    assert isinstance(err.value, KeyboardInterrupt)
+    report = err.value.report
+    assert (report.computed, len(report.rows), report.remaining) == (4, 4, 5)
+    assert str(err.value) == (f"interrupted: 4 of 9 point(s) saved (4 by this run) in {tmp_path}; "
+                              "rerun the same command to continue")
+    assert len(read_results(tmp_path / "sweep_results.csv")["point_id"]) == 4
+    assert len((tmp_path / JOURNAL_FILE).read_text().splitlines()) == 1 + 4
+    again = run_sweep(out_dir=tmp_path, serial=True, **kw)
+    assert (again.skipped, again.computed) == (4, 5)
+    assert_tables_equal(again.table(), uninterrupted.table(), COLUMN_NAMES)
+
+
+def test_ctrl_c_on_a_cluster(uninterrupted, designs, sweep_fmus, client, tmp_path):
+    """The same through Dask: the batches stored (also those finished but not yet collected) are in the
+    journal, the cluster stays usable, the rerun completes."""
+    from ipoc_cosim.sweep import SweepInterrupted
+
+    kw = _resume_args(designs, sweep_fmus)
+    fired = []
+
+    def ctrl_c(done, total):
+        if not fired:
+            fired.append(done)
+            raise KeyboardInterrupt
+
+    with pytest.raises(SweepInterrupted) as err:
+        run_sweep(out_dir=tmp_path, client=client, batch_size=1, on_batch=ctrl_c, **kw)
+    rows = err.value.report.rows
+    assert 1 <= len(rows) < 9 and fired == [1]
+    journal = tmp_path / JOURNAL_FILE
+    assert len(journal.read_text().splitlines()) == 1 + len(rows)
+    assert set(client.run(cache_size).values()) == {0}
+    again = run_sweep(out_dir=tmp_path, client=client, batch_size=1, **kw)
+    assert (again.skipped, again.computed) == (len(rows), 9 - len(rows))
+    assert_tables_equal(again.table(), uninterrupted.table(), COLUMN_NAMES)
+
+
+def test_interrupted_after_the_last_point_says_so(designs, tmp_path):
+    from ipoc_cosim.sweep import SweepInterrupted
+
+    spec = SweepSpec.from_text({**RESUME_GRID, "phi0": "0.1,0.2", "dphi0": 0})
+
+    def ctrl_c(done, total):
+        if done == total:
+            raise KeyboardInterrupt
+
+    with pytest.raises(SweepInterrupted, match=rf"^interrupted: all 2 point\(s\) are saved in {tmp_path}$"):
+        run_sweep(spec, {"lqr": designs["lqr"]}, tmp_path, settings=SweepSettings(engine="reference", stop=0.1),
+                  serial=True, progress=False, figure=False, on_batch=ctrl_c, batch_size=1)
+
+
+def test_local_cluster_workers_ignore_sigint():
+    """The workers ignore SIGINT (a terminal's Ctrl-C reaches the whole process group); this process's
+    handler is back once the cluster is up."""
+    import os
+    import signal
+
+    from distributed import Client
+
+    before = signal.getsignal(signal.SIGINT)
+    with local_cluster(1) as cluster, Client(cluster) as c:
+        assert signal.getsignal(signal.SIGINT) is before
+        (pid, handler), = c.run(lambda: (os.getpid(), signal.getsignal(signal.SIGINT))).values()
+        assert handler == signal.SIG_IGN and pid != os.getpid()
+        os.kill(pid, signal.SIGINT)
+        assert c.submit(os.getpid, pure=False).result(timeout=60) == pid  # the same process still works
+
+
 # ---- worker pieces ------------------------------------------------------------------------------------
 def test_master_cache(designs, sweep_fmus):
     plant, ctrl = sweep_fmus["plant"], sweep_fmus["theorem1"]
@@ -229,6 +312,52 @@ def test_master_cache(designs, sweep_fmus):
         assert {k: v for k, v in a.items() if k != "point_id"} == {k: v for k, v in b.items() if k != "point_id"}
     with pytest.raises(ValueError, match="FMU bytes"):
         run_batch(job, [0], pts[:1])
+
+
+@pytest.mark.parametrize("delay", [0.05, 0.12, 0.2])
+def test_ctrl_c_inside_an_fmu_is_not_a_result(designs, sweep_fmus, delay):
+    """Serially a Ctrl-C raises KeyboardInterrupt in whatever Python code runs, often the controller FMU's,
+    which catches it and fails the step (fmi2Fatal): the batch must stop, not record an fmu_error point."""
+    import os
+    import signal
+    import threading
+
+    plant, ctrl = sweep_fmus["plant"], sweep_fmus["theorem2"]
+    job = Job("theorem2", designs["theorem2"], SweepSettings(stop=100.0), fmu_key(plant), fmu_key(ctrl))
+    pts = np.array([[0.3, 0.0, 0.0, 0.0, 1.5, 0.3, 0.3]])
+    cached_master(job, plant, ctrl)  # built beforehand: the timer falls inside the 100 s run
+    timer = threading.Timer(delay, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_batch(job, [0], pts, plant, ctrl)
+    finally:
+        timer.join()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # the same cached Master (reset) runs the next point normally
+    short = Job("theorem2", designs["theorem2"], SweepSettings(stop=0.5), fmu_key(plant), fmu_key(ctrl))
+    assert run_batch(short, [0], pts, plant, ctrl)[0]["status"] == "ok"
+
+
+def test_a_busy_master_is_closed_only_when_its_batch_ends(designs, sweep_fmus):
+    """clear_cache from another thread (the runner's client.run after Ctrl-C) while a batch runs on a
+    Master: it leaves the cache at once but stays usable until the batch releases it."""
+    from ipoc_cosim.cosim import SystemError_
+    from ipoc_cosim.sweep.evaluate import clear_cache, leased_master
+
+    plant, ctrl = sweep_fmus["plant"], sweep_fmus["lqr"]
+    job = Job("lqr", designs["lqr"], SweepSettings(stop=0.2), fmu_key(plant), fmu_key(ctrl))
+    clear_cache()
+    with leased_master(job, plant, ctrl) as master:
+        assert cache_size() == 1
+        assert clear_cache() == 1 and cache_size() == 0
+        assert master.run(0.2, progress=False).status == "completed"  # not closed under the batch
+    with pytest.raises(SystemError_, match="closed"):
+        master.run(0.2, progress=False)
+    idle = cached_master(job, plant, ctrl)
+    assert clear_cache() == 1
+    with pytest.raises(SystemError_, match="closed"):
+        idle.run(0.2, progress=False)
 
 
 # ---- the subcommand -----------------------------------------------------------------------------------

@@ -1,7 +1,10 @@
 """Sweep pieces without FMUs: axis parsing and validation, the sample, classification of synthetic runs,
-the store's files (exact round trip, torn lines, settings mismatch), Parquet."""
+the store's files (exact round trip, torn lines, settings mismatch, a Ctrl-C during an append), Parquet and
+its settings metadata, CLI pieces (help, --random defaults, worker count), the certified region (its maths,
+and convergence of the continuous reference loop from its boundary)."""
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -9,7 +12,7 @@ import pytest
 
 from ipoc_cosim.sweep import AXES, COLUMN_NAMES, Store, SweepSettings, SweepSpec, classify, parse_axis
 from ipoc_cosim.sweep.spec import parse_number
-from ipoc_cosim.sweep.store import JOURNAL_FILE, format_row, parse_row, read_results
+from ipoc_cosim.sweep.store import JOURNAL_FILE, format_row, parse_row, read_results, write_parquet
 
 FIXED = {"x_d0": 0, "dx_d0": 0, "m0": 1.5, "m1": 0.3, "l": 0.3}
 
@@ -251,3 +254,195 @@ def test_parquet_matches_csv(tmp_path):
     assert list(table) == list(COLUMN_NAMES)
     assert table["peak_xd"] == list(csv_cols["peak_xd"]) and table["stabilised"] == [False, True, False, True]
     assert table["controller"] == ["lqr"] * 4
+
+
+def test_parquet_holds_the_settings(tmp_path):
+    """The Parquet table carries sweep_settings.json in its schema metadata, also after a resume."""
+    pytest.importorskip("pyarrow.parquet")
+    from ipoc_cosim.sweep.store import RESULTS_PARQUET, SETTINGS_FILE, read_parquet_settings
+
+    key = {"spec": {"mode": "grid", "n": 3}, "settings": {"stop": 1.5, "tol": 0.05}}
+    with Store(tmp_path, key, {"note": "first run"}) as st:
+        st.append([_row(0)])
+        files = st.write_tables()
+    saved = json.loads((tmp_path / SETTINGS_FILE).read_text())
+    assert files["parquet"] == tmp_path / RESULTS_PARQUET
+    back = read_parquet_settings(files["parquet"])
+    assert back == saved and back["key"] == key and back["info"] == {"note": "first run"}
+    with Store(tmp_path, key, {"note": "second run"}) as st:  # resumed: the saved settings stay
+        st.append([_row(1)])
+        assert read_parquet_settings(st.write_tables()["parquet"]) == saved
+    bare = tmp_path / "bare.parquet"
+    write_parquet(bare, [_row(0)])
+    with pytest.raises(ValueError, match="holds no sweep settings"):
+        read_parquet_settings(bare)
+
+
+def test_append_completes_before_a_ctrl_c(tmp_path, monkeypatch):
+    """A Ctrl-C during a journal append is raised after it: the journal and the rows in memory agree."""
+    import os
+    import signal
+
+    from ipoc_cosim.sweep import store as store_mod
+
+    real_fsync = os.fsync
+
+    def fsync_then_ctrl_c(fd):
+        os.kill(os.getpid(), signal.SIGINT)  # arrives in the middle of the append
+        real_fsync(fd)
+
+    with Store(tmp_path, {"k": 1}) as st:
+        st.append([_row(0)])
+        monkeypatch.setattr(store_mod.os, "fsync", fsync_then_ctrl_c)
+        with pytest.raises(KeyboardInterrupt):
+            st.append([_row(1), _row(2)])
+        monkeypatch.setattr(store_mod.os, "fsync", real_fsync)
+        assert sorted(st.rows) == [0, 1, 2]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with Store(tmp_path, {"k": 1}) as again:
+        assert sorted(again.rows) == [0, 1, 2] and again.dropped == 0
+
+
+# ---- CLI pieces ---------------------------------------------------------------------------------------
+def _sweep_parser():
+    import argparse
+
+    from ipoc_cosim.sweep.command import add_parser
+
+    sub = argparse.ArgumentParser(prog="ipoc-cosim").add_subparsers(dest="command")
+    return add_parser(sub)
+
+
+def test_batch_size_help_comes_from_the_constants(monkeypatch):
+    from ipoc_cosim.sweep import command, runner
+    from ipoc_cosim.sweep.spec import BATCHES_PER_WORKER, MAX_AUTO_BATCH
+
+    assert runner.BATCHES_PER_WORKER == BATCHES_PER_WORKER == 16 and runner.MAX_AUTO_BATCH == MAX_AUTO_BATCH
+    text = " ".join(_sweep_parser().format_help().split())
+    assert f"about {BATCHES_PER_WORKER} batches per worker, <= {MAX_AUTO_BATCH}" in text
+    monkeypatch.setattr(command, "BATCHES_PER_WORKER", 5)
+    monkeypatch.setattr(command, "MAX_AUTO_BATCH", 9)
+    assert "about 5 batches per worker, <= 9" in " ".join(_sweep_parser().format_help().split())
+    # and the automatic size follows the same constant
+    assert runner.auto_batch_size(BATCHES_PER_WORKER * 2 * 3, 2) == 3
+
+
+def test_random_sample_takes_the_default_ranges():
+    """--random without explicit axes: the default grid's ranges without their N; given axes are kept."""
+    from ipoc_cosim.sweep.command import DEFAULT_AXES, _axis_text
+
+    p = _sweep_parser()
+    args = p.parse_args(["--random", "5"])
+    assert {a: _axis_text(args, a) for a in DEFAULT_AXES} == {"phi0": "-pi/3:pi/3", "dphi0": "-6:6", "x_d0": "0",
+                                                             "dx_d0": "0"}
+    spec = SweepSpec.from_text({**{a: _axis_text(args, a) for a in DEFAULT_AXES}, "m0": 1.5, "m1": 0.3, "l": 0.3},
+                               samples=5)
+    assert spec.axes["phi0"].uniform and (spec.axes["phi0"].low, spec.axes["phi0"].high) == (-math.pi / 3, math.pi / 3)
+    args = p.parse_args(["--random", "5", "--dphi0=-1:1"])
+    assert _axis_text(args, "dphi0") == "-1:1" and _axis_text(args, "phi0") == "-pi/3:pi/3"
+    args = p.parse_args([])
+    assert {a: _axis_text(args, a) for a in DEFAULT_AXES} == DEFAULT_AXES
+    args = p.parse_args(["--random", "5", "--phi0", "0:1:3"])  # given explicitly: not rewritten (an error later)
+    assert _axis_text(args, "phi0") == "0:1:3"
+
+
+def test_default_workers_uses_the_affinity_mask(monkeypatch):
+    import os
+
+    from ipoc_cosim.sweep.runner import default_workers
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 3, 5}, raising=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 64)
+    assert default_workers() == 3
+    monkeypatch.delattr(os, "sched_getaffinity")
+    assert default_workers() == 64
+    monkeypatch.setattr(os, "cpu_count", lambda: None)
+    assert default_workers() == 1
+
+
+# ---- the certified region -----------------------------------------------------------------------------
+def _boundary_points(Q: np.ndarray, c: float, n: int, seed: int = 0) -> np.ndarray:
+    """n points on {x^T Q x = c} (x = sqrt(c) L^-T u with Q = L L^T, u uniform on the unit sphere)."""
+    u = np.random.default_rng(seed).normal(size=(n, 4))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    L = np.linalg.cholesky(Q)
+    return math.sqrt(c) * np.linalg.solve(L.T, u.T).T
+
+
+@pytest.mark.parametrize("name", ["theorem1", "theorem2"])
+def test_certified_region_is_the_largest_level_inside_the_box(designs, name):
+    from ipoc_cosim.sweep.region import certified_region, ellipse_slice
+
+    d = designs[name]
+    Q, box = d.Q, d.box
+    r = certified_region(d)
+    assert r is not None and r.certified and r.c > 0
+    bound = {"phi": box.phi_max, "dphi": box.dphi_max}
+    index = {"phi": 2, "dphi": 3}
+    # the maximiser of x_i over the set, built independently: x* = sqrt(c) Q^-1 e_i / sqrt(e_i^T Q^-1 e_i)
+    for axis, i in index.items():
+        z = np.linalg.solve(Q, np.eye(4)[i])
+        x_star = math.sqrt(r.c) * z / math.sqrt(z[i])
+        assert x_star @ Q @ x_star == pytest.approx(r.c, rel=1e-12)  # on the boundary
+        peak = abs(x_star[i])
+        assert peak == pytest.approx(getattr(r, f"{axis}_max"), rel=1e-12)
+        if axis == r.binding:
+            assert abs(peak - bound[axis]) <= 1e-9  # touches the box
+        else:
+            assert peak < bound[axis] - 1e-6
+    # inside the box: random points of the boundary, and a slightly larger level is not
+    pts = _boundary_points(Q, r.c, 20_000)
+    assert np.max(np.abs(pts[:, 2])) <= box.phi_max + 1e-12 and np.max(np.abs(pts[:, 3])) <= box.dphi_max + 1e-12
+    i = index[r.binding]
+    z = np.linalg.solve(Q, np.eye(4)[i])
+    bigger = math.sqrt(1.001 * r.c) * z / math.sqrt(z[i])
+    assert not box.contains(bigger)
+    # the drawn slice: on the level, inside the box, extents as reported
+    e = ellipse_slice(Q, n=4001, level=r.c)
+    assert np.allclose(np.einsum("ni,ij,nj->n", e, Q[2:4, 2:4], e), r.c, rtol=1e-12)
+    assert np.all(box.contains(np.column_stack([np.zeros((len(e), 2)), e])))
+    assert np.max(np.abs(e[:, 0])) == pytest.approx(r.slice_phi, rel=1e-5)
+    assert np.max(np.abs(e[:, 1])) == pytest.approx(r.slice_dphi, rel=1e-5)
+    assert r.slice_phi <= r.phi_max and r.slice_dphi <= r.dphi_max
+
+
+def test_certified_region_lqr_paper_variant_and_errors(designs):
+    import dataclasses
+
+    from ipoc_cosim.params import Box
+    from ipoc_cosim.sweep.region import certified_region, ellipse_slice, largest_level_in_box
+
+    assert certified_region(designs["lqr"]) is None
+    printed = dataclasses.replace(designs["theorem2"], variant="paper")
+    r = certified_region(printed)
+    assert r is not None and not r.certified
+    # a diagonal Q by hand: {x_d^2 + dx_d^2 + 4 phi^2 + dphi^2 <= c} in |phi| <= 0.5, |dphi| <= 3 -> c* = 1 (phi binds)
+    Q = np.diag([1.0, 1.0, 4.0, 1.0])
+    assert largest_level_in_box(Q, Box(phi_max=0.5, dphi_max=3.0)) == (pytest.approx(1.0), "phi")
+    assert largest_level_in_box(Q, Box(phi_max=1.0, dphi_max=0.5)) == (pytest.approx(0.25), "dphi")
+    with pytest.raises(ValueError, match="not positive definite"):
+        largest_level_in_box(np.diag([1.0, 1.0, -1.0, 1.0]), Box())
+    with pytest.raises(ValueError, match="not positive definite"):
+        ellipse_slice(np.diag([1.0, 1.0, 0.0, 1.0]))
+    with pytest.raises(ValueError, match="level must be"):
+        ellipse_slice(Q, level=0.0)
+
+
+@pytest.mark.parametrize("name", ["theorem1", "theorem2"])
+def test_starts_on_the_certified_slice_converge(designs, name):
+    """The continuous reference loop (plant = design model) from points of the drawn slice's boundary
+    (scaled by 0.99): stays in the box, V never increases, and converges."""
+    from ipoc_cosim.reference import continuous
+    from ipoc_cosim.sweep.region import certified_region, ellipse_slice
+
+    d = designs[name]
+    r = certified_region(d)
+    starts = ellipse_slice(d.Q, n=9, level=r.c)[:4] * 0.99  # half the ellipse (the loop is odd-symmetric)
+    for phi0, dphi0 in starts:
+        x0 = np.array([0.0, 0.0, phi0, dphi0])
+        traj = continuous(d.params, d, x0, 20.0, dt_out=0.01)
+        V = np.einsum("ni,ij,nj->n", traj.x, d.Q, traj.x)
+        assert V[0] == pytest.approx(0.99 ** 2 * r.c, rel=1e-9)
+        assert np.all(d.box.contains(traj.x)), (phi0, dphi0)
+        assert np.max(np.diff(V)) <= 1e-9 * V[0], (phi0, dphi0)
+        assert np.max(np.abs(traj.x[-1])) < 1e-3 and V[-1] < 1e-6 * V[0], (phi0, dphi0)

@@ -11,8 +11,10 @@
     report.table()["stabilised"]
 
 Modules: :mod:`.spec` (axes, sample, settings, validation), :mod:`.evaluate` (one point, classification,
-the per-worker Master cache), :mod:`.runner` (serial / Dask execution, resume), :mod:`.store` (files),
-:mod:`.figures` (heat maps), :mod:`.command` (the ``ipoc-cosim sweep`` subcommand).
+the per-worker Master cache), :mod:`.runner` (serial / Dask execution, resume, Ctrl-C), :mod:`.store`
+(files), :mod:`.region` (the certified region drawn on the figure), :mod:`.figures` (heat maps),
+:mod:`.command` (the ``ipoc-cosim sweep`` subcommand), :mod:`.worker_setup` (the local cluster's worker
+preload: SIGINT ignored).
 """
 from __future__ import annotations
 
@@ -23,10 +25,12 @@ from typing import Any
 # builds its parser) does not load the co-simulation master and fmpy.
 _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("PHI_DIVERGED", "STATUSES", "Job", "classify", "clear_cache", "run_batch"), "evaluate"),
-    **dict.fromkeys(("SweepReport", "auto_batch_size", "design_fingerprint", "local_cluster", "run_sweep",
-                     "sweep_key"), "runner"),
+    **dict.fromkeys(("SweepInterrupted", "SweepReport", "auto_batch_size", "default_workers", "design_fingerprint",
+                     "local_cluster", "run_sweep", "sweep_key"), "runner"),
     **dict.fromkeys(("AXES", "Axis", "SweepSettings", "SweepSpec", "parse_axis"), "spec"),
-    **dict.fromkeys(("COLUMN_NAMES", "COLUMNS", "NUMERIC_COLUMNS", "Store", "read_results"), "store"),
+    **dict.fromkeys(("COLUMN_NAMES", "COLUMNS", "NUMERIC_COLUMNS", "Store", "read_parquet_settings", "read_results"),
+                    "store"),
+    **dict.fromkeys(("CertifiedRegion", "certified_region"), "region"),
 }
 __all__ = sorted(_EXPORTS)
 

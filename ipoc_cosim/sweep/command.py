@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import argparse
 import functools
+import sys
 from pathlib import Path
 from typing import Any
 
-from .spec import ALGORITHMS, ENGINES
+from .spec import ALGORITHMS, BATCHES_PER_WORKER, ENGINES, MAX_AUTO_BATCH
 
+#: Axes of the default grid (the modelling box); with --random an axis not given takes its range without N.
 DEFAULT_AXES: dict[str, str] = {"phi0": "-pi/3:pi/3:15", "dphi0": "-6:6:15", "x_d0": "0", "dx_d0": "0"}
 PAPER_CONTROLLERS = ("theorem1", "theorem2", "lqr")
+#: Exit code after Ctrl-C (as ``ipoc_cosim.cli``).
+EXIT_INTERRUPTED = 130
 
 _EPILOG = """\
 axes: a value '0.3', a list '0.8,1.0,1.2', a grid range 'LO:HI:N' (N values, ends included) or, with
@@ -22,7 +26,9 @@ per point: status ok / diverged (non-finite state or |phi| > pi/2 at some commun
 fmu_error; stabilised (ok and max|x(stop)| <= --tol); peak |x_d| vs --track-limit, peak |u|, settling
 times of x_d and phi, left_box, V0 = x0'Qx0. Output in --out: sweep_results.csv (+ .parquet with pyarrow),
 sweep_settings.json, sweep_journal.csv (finished points; rerunning the same command resumes) and
-sweep_heatmap.png (a panel per controller over (phi0, dphi0) with each certified ellipsoid x'Qx <= 1).
+sweep_heatmap.png (a panel per controller over (phi0, dphi0); for the T-S designs the outline of the
+largest sublevel set x'Qx <= c* inside the modelling box, sliced at x_d = dx_d = 0). Ctrl-C keeps every
+finished point; rerun the same command to continue.
 """
 
 
@@ -34,10 +40,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                     "(m0, m1, l: mismatch with the design model): region-of-attraction and robustness maps.",
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     a = p.add_argument_group("points")
-    a.add_argument("--phi0", default=DEFAULT_AXES["phi0"], help="initial angle (rad), default -pi/3:pi/3:15")
-    a.add_argument("--dphi0", default=DEFAULT_AXES["dphi0"], help="initial angular velocity (rad/s), default -6:6:15")
-    a.add_argument("--x-d0", dest="x_d0", default=DEFAULT_AXES["x_d0"], help="initial cart position (m), default 0")
-    a.add_argument("--dx-d0", dest="dx_d0", default=DEFAULT_AXES["dx_d0"], help="initial cart velocity (m/s), default 0")
+    for flag, dest, what in (("--phi0", "phi0", "initial angle (rad)"),
+                             ("--dphi0", "dphi0", "initial angular velocity (rad/s)"),
+                             ("--x-d0", "x_d0", "initial cart position (m)"),
+                             ("--dx-d0", "dx_d0", "initial cart velocity (m/s)")):
+        default = DEFAULT_AXES[dest]
+        extra = f" (with --random: {_random_default(dest)})" if _random_default(dest) != default else ""
+        a.add_argument(flag, dest=dest, help=f"{what}, default {default}{extra}")
     for k, unit in (("m0", "kg"), ("m1", "kg"), ("l", "m")):
         a.add_argument(f"--{k}", help=f"plant {k} ({unit}); default: the design model's")
     a.add_argument("--random", type=int, metavar="N", help="N random points (axes 'LO:HI' uniform) instead of a grid")
@@ -62,8 +71,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     e.add_argument("--out", "-o", default="results/sweep", help="output folder (default results/sweep)")
     e.add_argument("--serial", action="store_true", help="no Dask: evaluate in this process")
     e.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
-    e.add_argument("--workers", type=int, help="local cluster workers (processes), default os.cpu_count()")
-    e.add_argument("--batch-size", type=int, help="points per task (default: about 8 batches per worker, <= 32)")
+    e.add_argument("--workers", type=int,
+                   help="local cluster workers (processes), default: the CPUs this process may use")
+    e.add_argument("--batch-size", type=int, help=f"points per task (default: about {BATCHES_PER_WORKER} batches "
+                                                  f"per worker, <= {MAX_AUTO_BATCH})")
     e.add_argument("--limit", type=int, metavar="N", help="compute at most N pending points, then stop (resumable)")
     e.add_argument("--fresh", action="store_true", help="discard a previous sweep in --out")
     e.add_argument("--color", choices=("outcome", "settle_phi", "settle_xd"), default="outcome",
@@ -72,6 +83,20 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
     return p
+
+
+def _random_default(axis: str) -> str:
+    """The default of ``axis`` for a random sample: a grid range 'LO:HI:N' without its N."""
+    text = DEFAULT_AXES[axis]
+    return text.rsplit(":", 1)[0] if text.count(":") == 2 else text
+
+
+def _axis_text(args: argparse.Namespace, axis: str) -> str:
+    """The axis as given, else its default (for the grid, or for ``--random``)."""
+    given = getattr(args, axis, None)
+    if given is not None:
+        return given
+    return _random_default(axis) if args.random is not None else DEFAULT_AXES[axis]
 
 
 def _designs(args: argparse.Namespace) -> dict[str, Any]:
@@ -107,22 +132,28 @@ def _paper_designs(variant: str) -> dict[str, Any]:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    """Run ``ipoc-cosim sweep``; prints a summary. Returns 0 (also when --limit leaves points pending)."""
-    from .runner import run_sweep
+    """Run ``ipoc-cosim sweep``; prints a summary. Returns 0 (also when --limit leaves points pending), or
+    130 after Ctrl-C once the finished points are stored (one line on stderr says how many)."""
+    from .runner import SweepInterrupted, run_sweep
     from .spec import SweepSettings, SweepSpec
 
     designs = _designs(args)
     first = next(iter(designs.values())).params
-    texts = {"phi0": args.phi0, "dphi0": args.dphi0, "x_d0": args.x_d0, "dx_d0": args.dx_d0,
+    texts = {**{a: _axis_text(args, a) for a in DEFAULT_AXES},
              "m0": args.m0 if args.m0 is not None else repr(first.m0),
              "m1": args.m1 if args.m1 is not None else repr(first.m1),
              "l": args.l if args.l is not None else repr(first.l)}
     spec = SweepSpec.from_text(texts, samples=args.random, seed=args.seed)
     settings = SweepSettings(engine=args.engine, stop=args.stop, step=args.step, algorithm=args.algorithm,
                              tol=args.tol, track_limit=args.track_limit, band=args.band, g=first.g)
-    report = run_sweep(spec, designs, args.out, settings=settings, serial=args.serial, scheduler=args.scheduler,
-                       workers=args.workers, batch_size=args.batch_size, limit=args.limit, fresh=args.fresh,
-                       progress=False if args.quiet else None, figure=not args.no_figure, color=args.color)
+    try:
+        report = run_sweep(spec, designs, args.out, settings=settings, serial=args.serial,
+                           scheduler=args.scheduler, workers=args.workers, batch_size=args.batch_size,
+                           limit=args.limit, fresh=args.fresh, progress=False if args.quiet else None,
+                           figure=not args.no_figure, color=args.color)
+    except SweepInterrupted as exc:
+        print(f"ipoc-cosim sweep: {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     for line in report.summary():
         print(line)
     if not report.complete:

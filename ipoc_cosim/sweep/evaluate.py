@@ -10,6 +10,9 @@ plant with masses m0, m1 and length l; the controller keeps its design model):
 * **fmu_error**: an FMU stopped the co-simulation (CosimError) and the log up to the failure does not
   meet the divergence criterion; ``message`` holds the error.
 * **ok**: the run reached ``stop`` without diverging.
+* A Ctrl-C is never a result: :func:`run_batch` raises KeyboardInterrupt, also when the interrupt landed
+  in an FMU's Python code (pythonfmu catches it and fails the step with fmi2Fatal, which would otherwise
+  read as an fmu_error).
 * **stabilised**: ok and ``final_norm`` = max_i |x_i(stop)| <= ``tol`` (SI units).
 * peaks (peak_xd m, peak_u N, peak_phi rad, peak_dphi rad/s) are max |.| over the finite logged samples,
   for a diverged run only up to and including its first diverged sample (what follows depends on where
@@ -18,23 +21,29 @@ plant with masses m0, m1 and length l; the controller keeps its design model):
   points; inf for diverged ones; NaN after an FMU error.
 * **left_box**: some finite logged state (up to the divergence) is outside the design's modelling box, or (FMU engine) the
   controller FMU's ``in_box`` output was false at some communication point.
-* V0 = x0^T Q x0 with the design's Lyapunov matrix Q ({V <= 1} is the certified ellipsoid).
+* V0 = x0^T Q x0 with the design's Lyapunov matrix Q (for a T–S design, V0 <= c* of
+  :func:`ipoc_cosim.sweep.region.certified_region` puts x0 in the certified region; not for LQR).
 
 Worker-side cache (FMU engine): a **module-level dict in the worker process** maps (sha256 of the plant
 FMU bytes, sha256 of the controller FMU bytes, step, algorithm, thread id) to a :class:`~ipoc_cosim.cosim.Master`
 built once from the bytes and reused for every later point (``Master.run`` resets the instances). It holds
 at most :data:`CACHE_SIZE` Masters (least recently used closed first); :func:`clear_cache` closes them all
-(the runner calls it on every worker at the end of a sweep, and atexit does in any process).
+(the runner calls it on every worker at the end of a sweep, and atexit does in any process). A Master that
+a batch is still running on (:func:`leased_master`; e.g. a batch cancelled after Ctrl-C, which its worker
+thread finishes anyway) leaves the cache at once but is closed only when that batch releases it: closing
+it under a running FMU step would crash the worker.
 """
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import math
+import signal
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -134,27 +143,77 @@ def lyapunov_v0(design: Design, point: Sequence[float]) -> float:
 
 
 # ---- the Master cache -------------------------------------------------------------------------------
-_MASTERS: "OrderedDict[tuple, Master]" = OrderedDict()
+class _Entry:
+    """A cached Master, how many batches are running on it, and whether it left the cache."""
+
+    __slots__ = ("master", "users", "retired")
+
+    def __init__(self, master: Any) -> None:
+        self.master = master
+        self.users = 0
+        self.retired = False
+
+
+_MASTERS: "OrderedDict[tuple, _Entry]" = OrderedDict()
 _LOCK = threading.Lock()
 
 
-def cached_master(job: Job, plant_fmu: bytes, controller_fmu: bytes) -> Master:
-    """The process's Master for this (plant, controller, step, algorithm, thread), built on first use."""
+def _entry(job: Job, plant_fmu: bytes, controller_fmu: bytes, lease: bool) -> _Entry:
+    """The cache entry for this (plant, controller, step, algorithm, thread), built on first use; ``lease``
+    counts the caller as a user (release with :func:`_release`)."""
     s = job.settings
     key = (job.plant_key or fmu_key(plant_fmu), job.controller_key or fmu_key(controller_fmu), s.step,
            s.algorithm, threading.get_ident())
     with _LOCK:
-        master = _MASTERS.get(key)
-        if master is not None:
+        entry = _MASTERS.get(key)
+        if entry is not None:
             _MASTERS.move_to_end(key)
-            return master
-    master = Master(closed_loop_system(plant_fmu, controller_fmu), step=s.step, algorithm=s.algorithm)
+            entry.users += int(lease)
+            return entry
+    entry = _Entry(Master(closed_loop_system(plant_fmu, controller_fmu), step=s.step, algorithm=s.algorithm))
+    entry.users = int(lease)
     with _LOCK:
-        _MASTERS[key] = master
+        _MASTERS[key] = entry
+        evicted = []
         while len(_MASTERS) > CACHE_SIZE:
-            _, old = _MASTERS.popitem(last=False)
-            old.close()
-    return master
+            evicted.append(_MASTERS.popitem(last=False)[1])
+    for old in evicted:
+        _retire(old)
+    return entry
+
+
+def _retire(entry: _Entry) -> bool:
+    """Close a Master that left the cache now, or (True) when its last running batch releases it."""
+    with _LOCK:
+        entry.retired = True
+        busy = entry.users > 0
+    if not busy:
+        entry.master.close()
+    return busy
+
+
+def _release(entry: _Entry) -> None:
+    with _LOCK:
+        entry.users -= 1
+        close = entry.retired and entry.users == 0
+    if close:
+        entry.master.close()
+
+
+def cached_master(job: Job, plant_fmu: bytes, controller_fmu: bytes) -> Master:
+    """The process's Master for this (plant, controller, step, algorithm, thread), built on first use."""
+    return _entry(job, plant_fmu, controller_fmu, lease=False).master
+
+
+@contextlib.contextmanager
+def leased_master(job: Job, plant_fmu: bytes, controller_fmu: bytes) -> Iterator[Master]:
+    """:func:`cached_master`, kept open until the block ends even if the cache drops it meanwhile
+    (:func:`clear_cache` from another thread, LRU eviction)."""
+    entry = _entry(job, plant_fmu, controller_fmu, lease=True)
+    try:
+        yield entry.master
+    finally:
+        _release(entry)
 
 
 def cache_size() -> int:
@@ -163,13 +222,14 @@ def cache_size() -> int:
 
 
 def clear_cache() -> int:
-    """Close every cached Master of this process; returns how many were closed."""
+    """Empty this process's cache: close every Master, those a batch is running on once it ends (see
+    :func:`leased_master`). Returns how many left the cache."""
     with _LOCK:
-        masters = list(_MASTERS.values())
+        entries = list(_MASTERS.values())
         _MASTERS.clear()
-    for m in masters:
-        m.close()
-    return len(masters)
+    for entry in entries:
+        _retire(entry)
+    return len(entries)
 
 
 atexit.register(clear_cache)
@@ -236,18 +296,45 @@ def run_batch(job: Job, ids: Sequence[int], points: np.ndarray, plant_fmu: bytes
     """Evaluate a batch of one controller's points (the Dask task). ids (k,) point ids; points (k, 7)
     in AXES order. Returns one complete result row per point (see :mod:`ipoc_cosim.sweep.store`)."""
     points = np.asarray(points, dtype=float).reshape(-1, len(AXES))
-    if job.settings.engine == "fmu":
-        if plant_fmu is None or controller_fmu is None:
-            raise ValueError("the fmu engine needs the plant and controller FMU bytes")
-        master = cached_master(job, plant_fmu, controller_fmu)
-        evaluate = lambda pt: evaluate_fmu(master, job, pt)  # noqa: E731
-    else:
-        evaluate = lambda pt: evaluate_reference(job, pt)  # noqa: E731
-    rows = []
-    for pid, pt in zip(ids, points):
-        row: dict[str, Any] = {"point_id": int(pid), "controller": job.controller}
-        row.update({a: float(v) for a, v in zip(AXES, pt)})
-        row.update(evaluate(pt))
-        row["V0"] = lyapunov_v0(job.design, pt)
-        rows.append(row)
+    with contextlib.ExitStack() as stack:
+        if job.settings.engine == "fmu":
+            if plant_fmu is None or controller_fmu is None:
+                raise ValueError("the fmu engine needs the plant and controller FMU bytes")
+            master = stack.enter_context(leased_master(job, plant_fmu, controller_fmu))
+            evaluate = lambda pt: evaluate_fmu(master, job, pt)  # noqa: E731
+        else:
+            evaluate = lambda pt: evaluate_reference(job, pt)  # noqa: E731
+        pressed = stack.enter_context(_sigint_watch())
+        rows = []
+        for pid, pt in zip(ids, points):
+            row: dict[str, Any] = {"point_id": int(pid), "controller": job.controller}
+            row.update({a: float(v) for a, v in zip(AXES, pt)})
+            row.update(evaluate(pt))
+            if pressed:  # a Ctrl-C that an FMU's Python code caught (it reports fmi2Fatal): not a result
+                raise KeyboardInterrupt
+            row["V0"] = lyapunov_v0(job.design, pt)
+            rows.append(row)
     return rows
+
+
+@contextlib.contextmanager
+def _sigint_watch() -> Iterator[list[int]]:
+    """Record every SIGINT while the block runs (the list it yields), then call the previous handler as
+    usual. Needed in the main thread, where a Ctrl-C raises KeyboardInterrupt inside whatever Python code
+    runs, e.g. a pythonfmu FMU's, which catches it and fails the step instead. A plain block (the list
+    stays empty) outside the main thread or when SIGINT has no Python handler (Dask workers ignore it)."""
+    pressed: list[int] = []
+    old = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(old):
+        yield pressed
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        pressed.append(signum)
+        old(signum, frame)
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield pressed
+    finally:
+        signal.signal(signal.SIGINT, old)

@@ -1,6 +1,9 @@
-"""The sweep's figure: one panel per controller over (phi0, dphi0), with each design's certified Lyapunov
-ellipsoid {x^T Q x <= 1} drawn on top as its slice at x_d = dx_d = 0, i.e. the ellipse
-[phi, dphi] Q[2:4, 2:4] [phi, dphi]^T <= 1, and the modelling box as a dashed rectangle.
+"""The sweep's figure: one panel per controller over (phi0, dphi0), with the modelling box as a dashed
+rectangle and, for a Theorem 1 / Theorem 2 design, its certified region-of-attraction estimate: the
+largest Lyapunov sublevel set {x^T Q x <= c*} inside the box (:mod:`ipoc_cosim.sweep.region`), drawn as
+its slice at x_d = dx_d = 0, the ellipse [phi, dphi] Q[2:4, 2:4] [phi, dphi]^T <= c*. The certificate is
+for the continuous-time loop (the sweep's runs hold u over each step). The LQR baseline has no nonlinear
+certificate: nothing is drawn for it.
 
 A grid sweep is drawn as a heat map (one cell per (phi0, dphi0) grid value), a random sample as a
 scatter plot. Colours (``color``):
@@ -21,7 +24,10 @@ import numpy as np
 
 from ..atomic import atomic_write
 from ..design import Design
+from .region import certified_region, ellipse_slice
 from .spec import SweepSettings, SweepSpec
+
+__all__ = ["LABELS", "OUTCOMES", "ellipse_slice", "heatmap", "outcome_codes"]
 
 OUTCOMES: tuple[tuple[str, str], ...] = (
     ("stabilised", "#2ca02c"),
@@ -45,17 +51,6 @@ def outcome_codes(table: Mapping[str, np.ndarray]) -> np.ndarray:
     code[status == "diverged"] = 3
     code[status == "fmu_error"] = 4
     return code
-
-
-def ellipse_slice(Q: np.ndarray, n: int = 241) -> np.ndarray:
-    """Boundary of {[phi, dphi] Q[2:4,2:4] [phi, dphi]^T <= 1}: shape (n, 2) (rad, rad/s)."""
-    q = np.asarray(Q, dtype=float)[2:4, 2:4]
-    q = 0.5 * (q + q.T)
-    w, v = np.linalg.eigh(q)
-    if np.any(w <= 0):
-        raise ValueError("Q[2:4, 2:4] is not positive definite")
-    theta = np.linspace(0.0, 2.0 * math.pi, n)
-    return (v @ np.diag(1.0 / np.sqrt(w)) @ np.vstack([np.cos(theta), np.sin(theta)])).T
 
 
 def _edges(values: np.ndarray) -> np.ndarray:
@@ -157,9 +152,16 @@ def heatmap(table: Mapping[str, np.ndarray], designs: Mapping[str, Design], path
                 ax.scatter(phi[~stab], dphi[~stab], c="0.8", s=14, edgecolors="none")
                 mappable = ax.scatter(phi[stab], dphi[stab], c=settle[stab], cmap=cmap, s=14, edgecolors="none")
         design = designs[name]
-        e = ellipse_slice(design.Q)
-        ax.plot(e[:, 0], e[:, 1], color="white", lw=3.0)
-        ax.plot(e[:, 0], e[:, 1], color="navy", lw=1.4, label="certified ellipsoid {xᵀQx ≤ 1}, slice x_d = dx_d = 0")
+        region = certified_region(design)
+        if region is not None:
+            e = ellipse_slice(design.Q, level=region.c)
+            label = ("certified: largest {xᵀQx ≤ c*} in the box, slice x_d = dx_d = 0" if region.certified else
+                     "largest {xᵀQx ≤ c*} in the box (printed T–S model: not a certificate), slice x_d = dx_d = 0")
+            ax.plot(e[:, 0], e[:, 1], color="white", lw=3.0)
+            ax.plot(e[:, 0], e[:, 1], color="navy" if region.certified else "purple", lw=1.4, label=label)
+        else:
+            ax.text(0.02, 0.02, "no certified region (LQR: no nonlinear certificate)", transform=ax.transAxes,
+                    fontsize=7.5, color="0.15", bbox={"facecolor": "white", "alpha": 0.7, "lw": 0})
         b = design.box
         ax.add_patch(Rectangle((-b.phi_max, -b.dphi_max), 2 * b.phi_max, 2 * b.dphi_max, fill=False, ls="--",
                                lw=1.0, color="0.25", label="modelling box"))
@@ -173,16 +175,22 @@ def heatmap(table: Mapping[str, np.ndarray], designs: Mapping[str, Design], path
         ax.set_xlim(ex[0], ex[-1])
         ax.set_ylim(ey[0], ey[-1])
         n_stab, n_div = int(np.sum(stab)), int(np.sum(codes == 3))
+        cstar = f", c* = {region.c:.3g}" if region is not None else ""
         ax.set_title(f"{LABELS.get(name, name)} ({design.theorem}): {n_stab}/{int(np.sum(sel))} stabilised, "
-                     f"{n_div} diverged", fontsize=9.5)
+                     f"{n_div} diverged{cstar}", fontsize=9.5)
         ax.set_xlabel("phi0 (rad)")
         ax.set_ylabel("dphi0 (rad/s)")
     for k in range(len(names), nrows * ncols):
         axes[k // ncols][k % ncols].set_visible(False)
-    handles, _ = axes[0][0].get_legend_handles_labels()
+    handles, seen = [], set()
+    for k in range(len(names)):
+        for h, lab in zip(*axes[k // ncols][k % ncols].get_legend_handles_labels()):
+            if lab not in seen:
+                seen.add(lab)
+                handles.append(h)
     if legend_outcomes:
         handles += [Patch(color=c, label=lab) for lab, c in OUTCOMES]
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8, frameon=False)
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 4), fontsize=8, frameon=False)
     if mappable is not None:
         fig.colorbar(mappable, ax=axes.ravel().tolist(), shrink=0.85, label=what[color])
     head = "Sweep over (phi0, dphi0)"
@@ -191,9 +199,9 @@ def heatmap(table: Mapping[str, np.ndarray], designs: Mapping[str, Design], path
                 f"stabilised = max|x(end)| <= {settings.tol:g}, track limit {settings.track_limit:g} m"
     if n_points is not None and len(controllers) < n_points:
         head += f" — partial: {len(controllers)} of {n_points} points"
-    fig.suptitle(head + f"\ncolour: {what[color]}; outline: certified Lyapunov ellipsoid {{xᵀQx ≤ 1}} of each design, "
-                 "its slice at x_d = dx_d = 0 in the (phi, dphi) plane (Q[2:4, 2:4]); dashed: modelling box",
-                 fontsize=9.5)
+    fig.suptitle(head + f"\ncolour: {what[color]}; outline (T–S designs): the largest Lyapunov sublevel set "
+                 "{xᵀQx ≤ c*} inside the modelling box (certified region of attraction of the continuous loop), "
+                 "its slice at x_d = dx_d = 0; dashed: modelling box", fontsize=9.5)
     path = Path(path)
     try:
         atomic_write(path, lambda handle: fig.savefig(handle, format="png", dpi=110))

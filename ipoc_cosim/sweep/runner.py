@@ -5,39 +5,46 @@ Point ids: with n points per controller and the controllers in the given order, 
 (row i of :meth:`SweepSpec.points`) has id ``c * n + i``. Batches hold consecutive pending ids of one
 controller; ``limit`` computes only the first ``limit`` pending ids (the rest stay for a later run).
 
-Dask: by default a ``dask.distributed.LocalCluster(n_workers=os.cpu_count(), threads_per_worker=1,
-processes=True)`` is started for the sweep (:func:`local_cluster`: no dashboard, the workers' profiler
-off) and closed after it; ``scheduler="tcp://host:8786"`` uses an
+Dask: by default a ``dask.distributed.LocalCluster(n_workers=default_workers(), threads_per_worker=1,
+processes=True)`` is started for the sweep (:func:`local_cluster`: dashboard on a random local port, the workers' profiler
+off, the worker processes ignore SIGINT) and closed after it; ``scheduler="tcp://host:8786"`` uses an
 existing scheduler instead (its workers must be able to import ``ipoc_cosim``). The FMUs are scattered to
 every worker once as bytes (``Client.scatter(..., broadcast=True)``); each task is one batch and reuses
 the worker's cached Master (see :mod:`ipoc_cosim.sweep.evaluate`); at the end every worker's cache is
 closed. The table does not depend on how the points were executed: it is sorted by point id and holds
 no timings.
+
+Ctrl-C (KeyboardInterrupt) during a sweep: the batches finished so far are in the journal, the tables
+(and the figure) are written from them, a local cluster is closed with the ``distributed`` loggers at
+ERROR (its workers ignore SIGINT, see :mod:`ipoc_cosim.sweep.worker_setup`), and :func:`run_sweep`
+raises :class:`SweepInterrupted` (a KeyboardInterrupt) carrying the report.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import logging
 import math
 import os
 import re
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
 from ..design import Design
 from .evaluate import Job, clear_cache, fmu_key, prepare, run_batch
-from .spec import AXES, MAX_POINTS, SweepSettings, SweepSpec
+from .spec import AXES, BATCHES_PER_WORKER, MAX_AUTO_BATCH, MAX_POINTS, SweepSettings, SweepSpec
 from .store import FIGURE_FILE, COLUMN_NAMES, Store, columns
 
-#: Largest automatic batch (points per task).
-MAX_AUTO_BATCH = 32
-#: Batches per worker the automatic batch size aims at (load balance vs. task overhead).
-BATCHES_PER_WORKER = 16
+#: The Dask preload (module name) that makes the local cluster's worker processes ignore SIGINT.
+WORKER_SETUP = "ipoc_cosim.sweep.worker_setup"
 _NAME = re.compile(r"^[A-Za-z0-9_\-]+$")
 
 
@@ -104,6 +111,21 @@ class SweepReport:
                          f"{d['exceeds_track']}, left the box {d['left_box']}")
         lines += [f"wrote {p}" for p in self.files.values()]
         return lines
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C after storing every finished point; ``report`` is what the run did (its
+    rows: every point in the journal). ``str()``: one line for the user."""
+
+    def __init__(self, report: SweepReport) -> None:
+        saved = len(report.rows)
+        if saved >= report.n_points:
+            text = f"interrupted: all {report.n_points} point(s) are saved in {report.out_dir}"
+        else:
+            text = (f"interrupted: {saved} of {report.n_points} point(s) saved ({report.computed} by this run) "
+                    f"in {report.out_dir}; rerun the same command to continue")
+        super().__init__(text)
+        self.report = report
 
 
 # ---- settings key -----------------------------------------------------------------------------------
@@ -180,7 +202,7 @@ def run_sweep(spec: SweepSpec, designs: Mapping[str, Design], out_dir: "str | os
             designs into ``out_dir/fmu``.
         serial: evaluate in this process, no Dask. scheduler: address of an existing Dask scheduler;
             client: an existing ``distributed.Client`` (Python API); otherwise a LocalCluster with
-            ``workers`` processes (default os.cpu_count()), one thread each.
+            ``workers`` processes (default :func:`default_workers`), one thread each.
         batch_size: points per task (default :func:`auto_batch_size`); limit: compute at most this many
             pending points (the first ones by id), leaving the rest for a later run.
         fresh: discard a previous sweep in ``out_dir``; otherwise its finished points are kept and skipped
@@ -189,7 +211,8 @@ def run_sweep(spec: SweepSpec, designs: Mapping[str, Design], out_dir: "str | os
         on_batch: called as on_batch(points_done, n_points) after each stored batch (an exception there
             stops the sweep; the stored batches stay).
 
-    Raises ValueError (one line) for invalid arguments or a mismatching ``out_dir``.
+    Raises ValueError (one line) for invalid arguments or a mismatching ``out_dir``; on Ctrl-C,
+    :class:`SweepInterrupted` once the finished points are stored and the tables written.
     """
     t_start = time.perf_counter()
     settings = settings if settings is not None else SweepSettings()
@@ -262,6 +285,9 @@ def _run(store: Store, spec: SweepSpec, designs: Mapping[str, Design], points: n
 
     def record(rows: list[dict[str, Any]]) -> None:
         nonlocal done
+        rows = [r for r in rows if int(r["point_id"]) not in store.rows]  # a batch offered twice is stored once
+        if not rows:
+            return
         store.append(rows)
         done += len(rows)
         report.computed += len(rows)
@@ -270,6 +296,7 @@ def _run(store: Store, spec: SweepSpec, designs: Mapping[str, Design], points: n
         if on_batch is not None:
             on_batch(done, n_points)
 
+    interrupted = False
     try:
         if pending:
             if serial:
@@ -277,6 +304,8 @@ def _run(store: Store, spec: SweepSpec, designs: Mapping[str, Design], points: n
             else:
                 _run_dask(report, pending, n, names, points, jobs, fmu_data, batch_size, record, t_start,
                           scheduler=scheduler, client=client, workers=workers)
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
         if bar is not None:
             bar.close()
@@ -288,6 +317,8 @@ def _run(store: Store, spec: SweepSpec, designs: Mapping[str, Design], points: n
 
             report.files["figure"] = heatmap(report.table(), designs, store.out / FIGURE_FILE, spec=spec,
                                              settings=settings, color=color, n_points=n_points)
+    if interrupted:
+        raise SweepInterrupted(report) from None
     return report
 
 
@@ -347,18 +378,121 @@ def _run_serial(report: SweepReport, pending: Sequence[int], n: int, names: Sequ
         clear_cache()
 
 
+def default_workers() -> int:
+    """Default size of the local cluster: the CPUs this process may run on (``os.sched_getaffinity``, which
+    honours taskset / cgroup cpusets), else ``os.cpu_count()``."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
+
+
 def local_cluster(workers: int | None = None) -> Any:
-    """A ``dask.distributed.LocalCluster`` for sweeps: ``workers`` processes (default os.cpu_count()), one
-    thread each, no dashboard, and the workers' statistical profiler off (it samples the computing thread
-    every 10 ms and costs ~10 % of a point's time on a 2-core machine)."""
+    """A ``dask.distributed.LocalCluster`` for sweeps: ``workers`` processes (default :func:`default_workers`),
+    one thread each, the scheduler's HTTP server (dashboard) on a random local port (distributed runs it even
+    when asked for none, on :8787 by default), the workers' statistical profiler off (it samples the computing thread
+    every 10 ms and costs ~10 % of a point's time on a 2-core machine), and the worker processes ignoring
+    SIGINT: a Ctrl-C is the main process's to handle.
+
+    The workers ignore SIGINT from their first instruction on: this process ignores it while it spawns them
+    (the cluster starts in a helper thread meanwhile; an ignored signal is inherited across exec), and the
+    preload :mod:`ipoc_cosim.sweep.worker_setup` keeps it so. A Ctrl-C in that window (until the worker
+    processes exist, typically well under a second) is lost; one while the workers start up is raised here
+    once the cluster is up, and the cluster closed."""
     import dask
     from distributed import LocalCluster
 
     if workers is not None:
         _positive_int(workers, "--workers")
+    n = workers or default_workers()
+    made: dict[str, Any] = {}
+
+    def start() -> None:
+        try:
+            made["cluster"] = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           dashboard_address="127.0.0.1:0", preload=[WORKER_SETUP])
+        except BaseException as exc:  # noqa: BLE001 — handed to the caller below
+            made["error"] = exc
+
     with dask.config.set({"distributed.worker.profile.enabled": False}):
-        return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                            dashboard_address=None)
+        thread = threading.Thread(target=start, name="ipoc-cosim local cluster start", daemon=True)
+        try:
+            with _sigint_ignored_while_spawning(n, thread):
+                thread.start()
+            while thread.is_alive():
+                thread.join(0.05)
+        except KeyboardInterrupt:
+            thread.join()
+            if "cluster" in made:
+                with _quiet_distributed(True):
+                    made["cluster"].close()
+            raise
+    if "error" in made:
+        raise made["error"]
+    return made["cluster"]
+
+
+#: Longest wait (s) for the local cluster's worker processes to be spawned while SIGINT is ignored.
+SPAWN_WAIT = 30.0
+
+
+def _child_pids() -> set[int]:
+    """Process ids of this process's live multiprocessing children."""
+    import multiprocessing
+
+    for _ in range(10):
+        try:
+            return {p.pid for p in multiprocessing.active_children() if p.pid is not None}
+        except RuntimeError:  # the set of children changed while being read (another thread spawning)
+            time.sleep(0.001)
+    return set()
+
+
+@contextlib.contextmanager
+def _sigint_ignored_while_spawning(n: int, starter: threading.Thread) -> Iterator[None]:
+    """Run the block (which starts ``starter``, the thread that spawns ``n`` processes) with SIGINT ignored,
+    and keep it ignored after the block until ``n`` new child processes exist, ``starter`` has ended, or
+    :data:`SPAWN_WAIT` s have passed; then restore the handler. A plain block outside the main thread or
+    when SIGINT has no Python handler."""
+    old = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(old):
+        yield
+        return
+    before = _child_pids()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+        deadline = time.monotonic() + SPAWN_WAIT
+        while starter.is_alive() and len(_child_pids() - before) < n and time.monotonic() < deadline:
+            time.sleep(0.005)
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def _quiet_logging() -> None:
+    """Set every ``distributed`` logger of this process to ERROR (run on the workers after a Ctrl-C)."""
+    _set_distributed_levels(logging.ERROR)
+
+
+def _set_distributed_levels(level: "int | Mapping[str, int]") -> dict[str, int]:
+    """Set the level of the ``distributed`` loggers (one level, or name → level); returns the old ones."""
+    names = ["distributed", *(n for n in list(logging.root.manager.loggerDict) if n.startswith("distributed."))]
+    old = {n: logging.getLogger(n).level for n in names}
+    for n in names:
+        new = level.get(n, old[n]) if isinstance(level, Mapping) else level
+        logging.getLogger(n).setLevel(new)
+    return old
+
+
+@contextlib.contextmanager
+def _quiet_distributed(active: bool) -> Iterator[None]:
+    """While active, the ``distributed`` loggers of this process are at ERROR; restored afterwards."""
+    old = _set_distributed_levels(logging.ERROR) if active else None
+    try:
+        yield
+    finally:
+        if old is not None:
+            _set_distributed_levels(old)
 
 
 def _run_dask(report: SweepReport, pending: Sequence[int], n: int, names: Sequence[str], points: np.ndarray,
@@ -371,6 +505,7 @@ def _run_dask(report: SweepReport, pending: Sequence[int], n: int, names: Sequen
         raise RuntimeError("Dask is not installed (pip install 'dask[distributed]'); use --serial") from None
     own_cluster = own_client = None
     futures: list[Any] = []
+    interrupted = False
     try:
         if client is None:
             if scheduler is not None:
@@ -386,8 +521,9 @@ def _run_dask(report: SweepReport, pending: Sequence[int], n: int, names: Sequen
         scattered = client.scatter(dict(fmu_data), broadcast=True) if fmu_data else {}
         used = [jobs[names[c]] for c in sorted({c for c, _ in batches})]
         # each worker loads the FMUs (builds its Masters) once, before the first batch
-        client.gather([client.submit(prepare, used, scattered, workers=[w], allow_other_workers=False, pure=False)
-                       for w in addresses])
+        for fut in as_completed([client.submit(prepare, used, scattered, workers=[w], allow_other_workers=False,
+                                               pure=False) for w in addresses]):
+            fut.result()
         t0 = time.perf_counter()
         report.setup_time = t0 - t_start
         for c, ids in batches:
@@ -395,20 +531,54 @@ def _run_dask(report: SweepReport, pending: Sequence[int], n: int, names: Sequen
             local = np.asarray(ids) - c * n
             futures.append(client.submit(run_batch, jobs[name], ids, points[local], scattered.get("plant"),
                                          scattered.get(name), pure=False))
+        stored: set[Any] = set()
         try:
-            for fut in as_completed(futures):
-                record(fut.result())
+            try:
+                for fut in as_completed(futures):
+                    record(fut.result())
+                    stored.add(fut.key)
+            except KeyboardInterrupt:
+                interrupted = True
+                with _quiet_distributed(True):
+                    _store_finished(futures, stored, record)
+                raise
         finally:
             report.compute_time = time.perf_counter() - t0
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
     finally:
-        if client is not None:
-            for fut in futures:
-                fut.cancel()
-            try:
-                client.run(clear_cache)
-            except Exception:  # noqa: BLE001 — best effort: the cluster may already be gone
-                pass
-        if own_client is not None:
-            own_client.close()
-        if own_cluster is not None:
-            own_cluster.close()
+        # after a Ctrl-C: no warnings about lost or cancelled work while the cluster shuts down
+        with _quiet_distributed(interrupted):
+            _shutdown(client, futures, own_client, own_cluster, interrupted)
+
+
+def _store_finished(futures: Sequence[Any], stored: set[Any], record: Callable[[list[dict[str, Any]]], None],
+                    timeout: float = 10.0) -> None:
+    """After a Ctrl-C: store the batches that had finished but were not stored yet (best effort)."""
+    for fut in futures:
+        if fut.key in stored or fut.status != "finished":
+            continue
+        try:
+            rows = fut.result(timeout=timeout)
+        except Exception:  # noqa: BLE001 — the cluster may be going away; what is stored stays
+            return
+        record(rows)
+        stored.add(fut.key)
+
+
+def _shutdown(client: Any, futures: Sequence[Any], own_client: Any, own_cluster: Any, interrupted: bool) -> None:
+    """Cancel what is left, close the workers' cached Masters, close what this run opened."""
+    if client is not None:
+        for fut in futures:
+            fut.cancel()
+        try:
+            if interrupted and own_cluster is not None:
+                client.run(_quiet_logging)
+            client.run(clear_cache)
+        except Exception:  # noqa: BLE001 — best effort: the cluster may already be gone
+            pass
+    if own_client is not None:
+        own_client.close()
+    if own_cluster is not None:
+        own_cluster.close()

@@ -44,6 +44,10 @@ ENGINES: tuple[str, ...] = ("fmu", "reference")
 ALGORITHMS: tuple[str, ...] = ("gauss-seidel", "jacobi")
 #: Largest number of points a sweep may have (all controllers together).
 MAX_POINTS = 1_000_000
+#: Largest automatic batch (points per task; see :func:`ipoc_cosim.sweep.runner.auto_batch_size`).
+MAX_AUTO_BATCH = 32
+#: Batches per worker the automatic batch size aims at (load balance vs. task overhead).
+BATCHES_PER_WORKER = 16
 _SANITY = 100.0     # |dphi0| (rad/s), |dx_d0| (m/s)
 _PARAM_MAX = 1000.0  # m0, m1 (kg), l (m)
 

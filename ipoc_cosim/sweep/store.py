@@ -10,21 +10,25 @@
   without them before anything new is appended, so their points are simply computed again.
 * ``sweep_results.csv`` — the table of every finished point sorted by ``point_id``, plain CSV with a
   header (written atomically at the end of every run, also an interrupted one); ``sweep_results.parquet``
-  the same when pyarrow is importable.
+  the same when pyarrow is importable, with the content of ``sweep_settings.json`` as JSON in its schema
+  metadata under :data:`PARQUET_SETTINGS_KEY` (:func:`read_parquet_settings`).
 
 Values are written so that reading them back gives the same numbers: floats with ``repr`` (shortest
 round trip, ``inf``/``nan`` included), booleans ``True``/``False``.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import os
+import signal
+import threading
 import zlib
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -38,6 +42,8 @@ RESULTS_CSV = "sweep_results.csv"
 RESULTS_PARQUET = "sweep_results.parquet"
 FIGURE_FILE = "sweep_heatmap.png"
 LOCK_FILE = ".sweep.lock"
+#: Schema metadata key of the Parquet table that holds the sweep settings (JSON, as sweep_settings.json).
+PARQUET_SETTINGS_KEY = b"ipoc_cosim.sweep_settings"
 #: Files that belong to a sweep (removed by ``fresh``).
 SWEEP_FILES: tuple[str, ...] = (SETTINGS_FILE, JOURNAL_FILE, RESULTS_CSV, RESULTS_PARQUET, FIGURE_FILE)
 
@@ -135,8 +141,10 @@ def read_results(path: "str | os.PathLike[str]") -> dict[str, np.ndarray]:
         return columns(parse_row(fields) for fields in reader)
 
 
-def write_parquet(path: Path, rows: Sequence[Mapping[str, Any]]) -> Path | None:
-    """Write the table as Parquet (atomically) when pyarrow is importable; None otherwise."""
+def write_parquet(path: Path, rows: Sequence[Mapping[str, Any]],
+                  settings: Mapping[str, Any] | None = None) -> Path | None:
+    """Write the table as Parquet (atomically) when pyarrow is importable; None otherwise. ``settings``
+    (the sweep_settings.json document) goes into the schema metadata as JSON."""
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -144,7 +152,21 @@ def write_parquet(path: Path, rows: Sequence[Mapping[str, Any]]) -> Path | None:
         return None
     types = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "str": pa.string()}
     table = pa.table({name: pa.array([r[name] for r in rows], type=types[kind]) for name, kind in COLUMNS})
+    if settings is not None:
+        meta = dict(table.schema.metadata or {})
+        meta[PARQUET_SETTINGS_KEY] = json.dumps(settings).encode("utf-8")
+        table = table.replace_schema_metadata(meta)
     return atomic_write(path, lambda handle: pq.write_table(table, handle))
+
+
+def read_parquet_settings(path: "str | os.PathLike[str]") -> dict[str, Any]:
+    """The sweep settings stored in a ``sweep_results.parquet`` (needs pyarrow); ValueError if it has none."""
+    import pyarrow.parquet as pq
+
+    meta = pq.read_schema(path).metadata or {}
+    if PARQUET_SETTINGS_KEY not in meta:
+        raise ValueError(f"{path} holds no sweep settings (schema metadata {PARQUET_SETTINGS_KEY.decode()!r})")
+    return json.loads(meta[PARQUET_SETTINGS_KEY].decode("utf-8"))
 
 
 # ---- settings ---------------------------------------------------------------------------------------
@@ -164,6 +186,25 @@ def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
 
 
 # ---- the store --------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Hold a SIGINT (Ctrl-C) that arrives while the block runs and deliver it to the previous handler
+    when the block ends. Only in the main thread and when a Python handler is installed (otherwise a
+    plain block)."""
+    old = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(old):
+        yield
+        return
+    held: list[tuple[int, Any]] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: held.append((signum, frame)))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        if held:
+            old(*held[0])
+
+
 def _lock(path: Path) -> Any:
     """An exclusive, non-blocking lock on ``path`` (POSIX flock; none elsewhere), held until closed."""
     try:
@@ -204,6 +245,8 @@ class Store:
         self.out.mkdir(parents=True, exist_ok=True)
         self.key = _normalise(dict(key))
         self.dropped = 0
+        #: The content of sweep_settings.json (the saved one when resuming).
+        self.settings: dict[str, Any] = {}
         self._lock = _lock(self.out / LOCK_FILE)
         try:
             self._open(info, fresh)
@@ -253,11 +296,13 @@ class Store:
                 shown = ", ".join(diffs[:5]) + (f" and {len(diffs) - 5} more" if len(diffs) > 5 else "")
                 raise ValueError(f"{self.out} holds a sweep with different settings ({shown}); rerun with "
                                  f"--fresh to discard it, or choose another --out")
+            self.settings = saved
             return
         if self.journal_path.exists():
             raise ValueError(f"{self.journal_path} exists without {SETTINGS_FILE}; rerun with --fresh to start over")
         doc = {"format": FORMAT, "key": self.key, "info": _normalise(dict(info))}
         atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
+        self.settings = doc
 
     def _load_journal(self) -> None:
         path = self.journal_path
@@ -297,31 +342,34 @@ class Store:
             return None
 
     def append(self, rows: Sequence[Mapping[str, Any]]) -> None:
-        """Append a finished batch to the journal (one write + fsync) and remember its rows."""
+        """Append a finished batch to the journal (one write + fsync) and remember its rows. A Ctrl-C
+        meanwhile is raised once both are done (the journal and :attr:`rows` always agree)."""
         if not rows:
             return
         data = "".join(_checked(_csv_line(format_row(r))) for r in rows).encode("utf-8")
-        fd = os.open(self.journal_path, os.O_WRONLY | os.O_APPEND)
-        try:
-            view = memoryview(data)
-            while view:
-                n = os.write(fd, view)
-                view = view[n:]
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        for r in rows:
-            self.rows[int(r["point_id"])] = dict(r)
+        with _sigint_deferred():
+            fd = os.open(self.journal_path, os.O_WRONLY | os.O_APPEND)
+            try:
+                view = memoryview(data)
+                while view:
+                    n = os.write(fd, view)
+                    view = view[n:]
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            for r in rows:
+                self.rows[int(r["point_id"])] = dict(r)
 
     def sorted_rows(self) -> list[dict[str, Any]]:
         """Every finished point, by point_id."""
         return [self.rows[k] for k in sorted(self.rows)]
 
     def write_tables(self) -> dict[str, Path]:
-        """Write ``sweep_results.csv`` (and ``.parquet`` if pyarrow is present) atomically."""
+        """Write ``sweep_results.csv`` (and ``.parquet`` with the settings in its schema metadata, if pyarrow
+        is present) atomically."""
         rows = self.sorted_rows()
         files = {"csv": atomic_write_text(self.out / RESULTS_CSV, results_csv_text(rows))}
-        parquet = write_parquet(self.out / RESULTS_PARQUET, rows)
+        parquet = write_parquet(self.out / RESULTS_PARQUET, rows, self.settings)
         if parquet is not None:
             files["parquet"] = parquet
         return files
