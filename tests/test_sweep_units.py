@@ -446,3 +446,23 @@ def test_starts_on_the_certified_slice_converge(designs, name):
         assert np.all(d.box.contains(traj.x)), (phi0, dphi0)
         assert np.max(np.diff(V)) <= 1e-9 * V[0], (phi0, dphi0)
         assert np.max(np.abs(traj.x[-1])) < 1e-3 and V[-1] < 1e-6 * V[0], (phi0, dphi0)
+
+
+def test_certified_lines_count_only_nominal_starts_inside(designs):
+    from ipoc_cosim.sweep.command import certified_lines
+    from ipoc_cosim.sweep.region import certified_region
+
+    d = designs["theorem2"]
+    c = certified_region(d).c
+    p = d.params
+    rows = [
+        {"controller": "theorem2", "m0": p.m0, "m1": p.m1, "l": p.l, "V0": 0.5 * c, "stabilised": True},
+        {"controller": "theorem2", "m0": p.m0, "m1": p.m1, "l": p.l, "V0": 0.9 * c, "stabilised": False},
+        {"controller": "theorem2", "m0": p.m0, "m1": p.m1, "l": p.l, "V0": 2.0 * c, "stabilised": True},  # outside
+        {"controller": "theorem2", "m0": 2.0, "m1": p.m1, "l": p.l, "V0": 0.1 * c, "stabilised": True},   # mismatch
+        {"controller": "lqr", "m0": p.m0, "m1": p.m1, "l": p.l, "V0": 0.0, "stabilised": True},
+    ]
+    lines = certified_lines({"theorem2": d, "lqr": designs["lqr"]}, rows)
+    assert len(lines) == 1 and "theorem2" in lines[0]          # LQR has no certified region
+    assert lines[0].endswith("2 start(s) inside, 1 stabilised")
+    assert f"c* = {c:.4g}" in lines[0]

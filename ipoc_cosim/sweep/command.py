@@ -154,8 +154,32 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except SweepInterrupted as exc:
         print(f"ipoc-cosim sweep: {exc}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    for line in report.summary():
+    for line in report.summary() + certified_lines(designs, report.rows):
         print(line)
     if not report.complete:
         print(f"{report.remaining} point(s) pending: rerun the same command to continue")
     return 0
+
+
+def certified_lines(designs: dict, rows: list[dict]) -> list[str]:
+    """Per T–S design: its certified region (:mod:`.region`) and how the sweep's starts inside it ended.
+
+    Only points whose plant parameters are the design model's count: with a mismatch the certificate says
+    nothing. A start inside is certified to converge for the continuous loop, so "stabilised" should be all.
+    """
+    from .region import certified_region
+
+    lines = []
+    for name, design in designs.items():
+        region = certified_region(design)
+        if region is None:
+            continue
+        nominal = [r for r in rows if r["controller"] == name
+                   and all(abs(r[k] - getattr(design.params, k)) <= 1e-12 for k in ("m0", "m1", "l"))]
+        inside = [r for r in nominal if r["V0"] <= region.c]
+        note = "" if region.certified else " (printed T–S model: not a certificate)"
+        lines.append(f"  {name:10s} certified region x'Qx <= c* = {region.c:.4g} (bound by {region.binding}; slice "
+                     f"x_d = dx_d = 0: |phi| <= {region.slice_phi:.3g} rad, |dphi| <= {region.slice_dphi:.3g} "
+                     f"rad/s): {len(inside)} start(s) inside, {sum(bool(r['stabilised']) for r in inside)} "
+                     f"stabilised{note}")
+    return lines
