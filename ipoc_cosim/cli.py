@@ -238,7 +238,7 @@ def _system_from_args(args):
             raise UsageError(f"file not found: {f}")
     sets = _assignments(args.set)
     x0 = x0_parameters(_floats(args.x0, 4, "--x0")) if args.x0 else {}
-    if len(files) == 1 and files[0].suffix.lower() in (".json", ".ssp", ".ssd"):
+    if len(files) == 1 and (files[0].suffix.lower() in (".json", ".ssp", ".ssd") or files[0].is_dir()):
         system = System.from_file(files[0])
         if x0:
             names = [i.name for i in system.instances]
@@ -251,7 +251,8 @@ def _system_from_args(args):
     elif len(files) == 2:
         system = closed_loop_system(files[0], files[1], x0)
     else:
-        raise UsageError("simulate takes a plant FMU and a controller FMU, or one system file (.json or .ssp)")
+        raise UsageError("simulate takes a plant FMU and a controller FMU, or one system (.json, .ssp, .ssd, or a "
+                         "folder holding SystemStructure.ssd)")
     return system, sets
 
 

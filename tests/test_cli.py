@@ -198,3 +198,13 @@ def test_export_ssp_then_simulate_it(tmp_path, capsys, fmus):
     assert "completed: 500 macro steps" in out and "jacobi" in out
     from ipoc_cosim.plots import read_csv_columns
     assert read_csv_columns(csv)["plant.phi"][0] == 0.3
+    # the same system unpacked: a folder holding SystemStructure.ssd runs the same
+    import zipfile
+    with zipfile.ZipFile(ssp) as zf:
+        zf.extractall(tmp_path / "unpacked")
+    code, out, err = run_cli(capsys, "simulate", str(tmp_path / "unpacked"), "--csv", str(tmp_path / "dir.csv"),
+                             "--quiet")
+    assert code == 0, err
+    assert (tmp_path / "dir.csv").read_bytes() == csv.read_bytes()
+    code, _, err = run_cli(capsys, "simulate", str(tmp_path), "--quiet", "--csv", str(tmp_path / "x.csv"))
+    assert code == 2 and "SystemStructure.ssd" in err and len(err.strip().splitlines()) == 1
