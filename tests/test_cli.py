@@ -24,7 +24,8 @@ def run_cli(capsys, *argv):
 def test_help(cmd, capsys):
     with pytest.raises(SystemExit) as e:
         main([cmd, "--help"])
-    assert e.value.code == 0 and "usage: ipoc-cosim" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert e.value.code == 0 and "usage: ipoc-cosim" in out and "--debug" in out   # --debug after the command too
 
 
 def test_console_script_is_installed():

@@ -56,13 +56,6 @@ def test_argparse_errors_are_one_line(argv, needle, capsys):
 
 # ---- --debug before or after the command ------------------------------------------------------------------
 
-@pytest.mark.parametrize("cmd", COMMANDS)
-def test_every_command_lists_debug(cmd, capsys):
-    with pytest.raises(SystemExit) as e:
-        main([cmd, "--help"])
-    assert e.value.code == 0 and "--debug" in capsys.readouterr().out
-
-
 def test_debug_is_accepted_after_the_command():
     parser = build_parser()
     assert parser.parse_args(["design"]).debug is False
