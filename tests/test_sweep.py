@@ -258,7 +258,7 @@ def test_ctrl_c_on_a_cluster(uninterrupted, designs, sweep_fmus, client, tmp_pat
     with pytest.raises(SweepInterrupted) as err:
         run_sweep(out_dir=tmp_path, client=client, batch_size=1, on_batch=ctrl_c, **kw)
     rows = err.value.report.rows
-    assert 1 <= len(rows) < 9 and fired == [1]
+    assert 1 <= len(rows) <= 9 and fired == [1]   # 9: every point finished before the press was handled
     journal = tmp_path / JOURNAL_FILE
     assert len(journal.read_text().splitlines()) == 1 + len(rows)
     assert set(client.run(cache_size).values()) == {0}

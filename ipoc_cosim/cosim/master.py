@@ -30,6 +30,7 @@ from typing import Any, Self
 
 from .errors import CosimError, CosimInterrupted, SystemError_
 from .fmu import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
+from .interrupts import sigint_watch
 from .recorder import CosimResult, PathLike, Recorder, write_csv, write_npz
 from .schedule import Op, Schedule, build_schedule
 from .system import ALGORITHMS, Instance, System, group_parameter_overrides
@@ -307,17 +308,18 @@ class Master:
         recorder = Recorder(n_steps // every + 3, plan.real, plan.ints, plan.columns)
         started = _time.perf_counter()
         error: CosimError | None = None
-        try:
-            for slave in self._slaves:
-                slave.prepare()
-            calls = self._bind(plan)
-            self._initialize(calls, plan, params, stop)
-            self._advance(calls, plan, recorder, n_steps, every, progress)
-        except (_Stop, FmiCallFailed, KeyboardInterrupt) as exc:
-            error = self._describe_failure(exc, plan, recorder)
-        finally:
-            for slave in self._slaves:
-                slave.terminate()
+        with sigint_watch() as pressed:
+            try:
+                for slave in self._slaves:
+                    slave.prepare()
+                calls = self._bind(plan)
+                self._initialize(calls, plan, params, stop)
+                self._advance(calls, plan, recorder, n_steps, every, progress)
+            except (_Stop, FmiCallFailed, KeyboardInterrupt) as exc:
+                error = self._describe_failure(exc, plan, recorder, interrupted=bool(pressed))
+            finally:
+                for slave in self._slaves:
+                    slave.terminate()
         result = CosimResult(
             data=recorder.finish(),
             status="completed" if error is None else "stopped",
@@ -556,11 +558,22 @@ class Master:
 
     # -- failures -------------------------------------------------------------------
 
-    def _describe_failure(self, exc: BaseException, plan: _Plan, recorder: Recorder) -> CosimError:
+    def _describe_failure(self, exc: BaseException, plan: _Plan, recorder: Recorder, *,
+                          interrupted: bool = False) -> CosimError:
+        """The CosimError for a run stopped by ``exc``; ``interrupted``: a SIGINT arrived during the run, so
+        an FMU failure is the KeyboardInterrupt that its Python side caught (pythonfmu reports fmi2Fatal)."""
         t = plan.tcur.value
         if isinstance(exc, KeyboardInterrupt):
             return CosimInterrupted(f"interrupted at t={t:g} s: KeyboardInterrupt", instance=None, time=t,
                                     status="KeyboardInterrupt")
+        if interrupted:
+            slave = exc.slave if isinstance(exc, FmiCallFailed) else self._slaves[exc.who[0]]
+            slave.note_failure(exc.status)  # the instance did fail the call: re-instantiated next run
+            if isinstance(exc, _Stop) and exc.phase == "step" and recorder.last_time() != t:
+                recorder.append()
+            return CosimInterrupted(f"interrupted at t={t:g} s: KeyboardInterrupt (inside {slave.name}, which "
+                                    f"reported it as {status_name(exc.status)})", instance=slave.name, time=t,
+                                    status="KeyboardInterrupt", fmu_log=list(slave.log))
         if isinstance(exc, FmiCallFailed):
             slave, function, status = exc.slave, exc.function, exc.status
         else:

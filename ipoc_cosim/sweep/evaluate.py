@@ -39,7 +39,6 @@ import atexit
 import contextlib
 import hashlib
 import math
-import signal
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -49,6 +48,7 @@ import numpy as np
 
 from ..closed_loop import CONTROLLER, PLANT, closed_loop_system
 from ..cosim import CosimError, CosimInterrupted, Master
+from ..cosim.interrupts import sigint_watch
 from ..design import Design
 from ..params import STATE_NAMES, Params
 from .spec import AXES, SweepSettings
@@ -304,7 +304,7 @@ def run_batch(job: Job, ids: Sequence[int], points: np.ndarray, plant_fmu: bytes
             evaluate = lambda pt: evaluate_fmu(master, job, pt)  # noqa: E731
         else:
             evaluate = lambda pt: evaluate_reference(job, pt)  # noqa: E731
-        pressed = stack.enter_context(_sigint_watch())
+        pressed = stack.enter_context(sigint_watch())
         rows = []
         for pid, pt in zip(ids, points):
             row: dict[str, Any] = {"point_id": int(pid), "controller": job.controller}
@@ -316,25 +316,3 @@ def run_batch(job: Job, ids: Sequence[int], points: np.ndarray, plant_fmu: bytes
             rows.append(row)
     return rows
 
-
-@contextlib.contextmanager
-def _sigint_watch() -> Iterator[list[int]]:
-    """Record every SIGINT while the block runs (the list it yields), then call the previous handler as
-    usual. Needed in the main thread, where a Ctrl-C raises KeyboardInterrupt inside whatever Python code
-    runs, e.g. a pythonfmu FMU's, which catches it and fails the step instead. A plain block (the list
-    stays empty) outside the main thread or when SIGINT has no Python handler (Dask workers ignore it)."""
-    pressed: list[int] = []
-    old = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or not callable(old):
-        yield pressed
-        return
-
-    def handler(signum: int, frame: Any) -> None:
-        pressed.append(signum)
-        old(signum, frame)
-
-    signal.signal(signal.SIGINT, handler)
-    try:
-        yield pressed
-    finally:
-        signal.signal(signal.SIGINT, old)

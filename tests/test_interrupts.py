@@ -1,0 +1,60 @@
+"""Ctrl-C while an FMU's Python code runs: pythonfmu catches the KeyboardInterrupt and reports fmi2Fatal; the
+master must report an interrupt (CosimInterrupted, the CLI's exit 130), not an FMU failure."""
+import signal
+import sys
+
+import pytest
+from pythonfmu import Fmi2Slave
+
+from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
+from ipoc_cosim.cosim import CosimInterrupted, Master
+from ipoc_cosim.cosim.interrupts import sigint_watch
+from ipoc_cosim.params import PAPER
+
+pytest_plugins = ("fmu_fixtures",)  # built_fmus
+
+
+def _slave_class(prefix: str) -> type:
+    """The controller FMU's slave class, as the FMU's own module defines it in this process."""
+    for name, module in list(sys.modules.items()):
+        if name.startswith(prefix):
+            for obj in vars(module).values():
+                if isinstance(obj, type) and issubclass(obj, Fmi2Slave) and obj.__module__ == name:
+                    return obj
+    raise LookupError(prefix)
+
+
+def test_ctrl_c_inside_an_fmu_is_an_interrupt(built_fmus, monkeypatch):
+    system = closed_loop_system(built_fmus["plant"], built_fmus["theorem2"], x0_parameters(PAPER.x0))
+    with Master(system, step=1e-3) as master:
+        master.run(0.01, progress=False)                      # loads the slave module
+        cls = _slave_class("_fmu_pdctheorem2_")
+        original, calls = cls._compute_u, []
+
+        def compute_u(self):                                  # called inside the slave's fmi2GetReal
+            calls.append(1)
+            if len(calls) == 50:
+                signal.raise_signal(signal.SIGINT)            # KeyboardInterrupt at the next bytecode: here
+            return original(self)
+
+        monkeypatch.setattr(cls, "_compute_u", compute_u)
+        with pytest.raises(CosimInterrupted) as info:
+            master.run(1.0, progress=False)
+        err = info.value
+        assert err.instance == "controller" and err.status == "KeyboardInterrupt"
+        assert "KeyboardInterrupt" in str(err) and "fmi2Fatal" in str(err)
+        assert err.result.status == "stopped" and 45 <= len(err.result.data) <= 51   # rows before the press
+        monkeypatch.undo()
+        again = master.run(0.2, progress=False)               # the failed instance is replaced
+        assert again.status == "completed" and len(again.data) == 201
+
+
+def test_sigint_watch_records_and_passes_on():
+    with pytest.raises(KeyboardInterrupt):
+        with sigint_watch() as pressed:
+            try:
+                signal.raise_signal(signal.SIGINT)
+            except KeyboardInterrupt:
+                assert pressed == [signal.SIGINT]
+                raise
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
