@@ -32,13 +32,17 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
-def _child(fmu, mode: str) -> subprocess.CompletedProcess:
-    return memcheck.run([sys.executable, "-c", SCRIPT, str(fmu), mode], env={"PYTHONMALLOC": "malloc",
-                        "PATH": "/usr/bin:/bin"})
+def _child(fmu, mode: str, tmpdir=None) -> subprocess.CompletedProcess:
+    env = {"PYTHONMALLOC": "malloc", "PATH": "/usr/bin:/bin", **({"TMPDIR": str(tmpdir)} if tmpdir else {})}
+    return memcheck.run([sys.executable, "-c", SCRIPT, str(fmu), mode], env=env)
 
 
-def test_an_fmpy_script_exits_cleanly_with_the_release(built_fmus):
-    proc = _child(built_fmus["theorem2"], "release")
+def test_an_fmpy_script_exits_cleanly_with_the_release(built_fmus, tmp_path):
+    """fmpy extracts under TMPDIR, here a symlink: the loader knows the library by the symlinked path, while
+    /proc/self/maps would show the resolved one, and the folder is deleted before exit."""
+    (tmp_path / "real").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "real")
+    proc = _child(built_fmus["theorem2"], "release", tmp_path / "link")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "rows 11" in proc.stdout
     errors = memcheck.exit_time_errors(proc.stderr)
@@ -62,7 +66,8 @@ def test_release_tells_pythonfmu_binaries_from_others(built_fmus, tmp_path):
     slave.instantiate()
     try:
         so = tmp_path / "u" / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-        assert so in pythonfmu_exit.loaded_libraries()
+        assert str(so) in pythonfmu_exit.loaded_libraries()
+        assert pythonfmu_exit.is_pythonfmu_binary(slave.dll) and not pythonfmu_exit.is_pythonfmu_binary(libc)
         assert pythonfmu_exit.release(slave.dll) is True     # a live instance keeps working after it
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()

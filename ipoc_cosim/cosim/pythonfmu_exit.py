@@ -15,57 +15,79 @@ already runs Python the state owns no interpreter, so the call does no more than
 
 :class:`~ipoc_cosim.cosim.fmu.Slave` calls :func:`release` when it closes an instance; importing this
 module registers :func:`release_all` with :mod:`atexit` for FMUs other code loaded (fmpy's
-``simulate_fmu``, say), since Python's atexit handlers run before the C runtime's.
+``simulate_fmu``, say), since Python's atexit handlers run before the C runtime's. Only pythonfmu binaries
+are touched (:func:`is_pythonfmu_binary`).
 """
 from __future__ import annotations
 
 import atexit
 import ctypes
 import os
-import sys
-from pathlib import Path
+from typing import Any
 
 EXPORT = "finalizePythonInterpreter"
 
 
+#: pythonfmu::createInstance(pythonfmu::fmu_data), exported by pythonfmu 0.7's binary: tells it from any other
+#: library that happens to export a function of the generic name above (e.g. one that calls Py_Finalize).
+MARKER = "_ZN9pythonfmu14createInstanceENS_8fmu_dataE"
+
+
+def is_pythonfmu_binary(dll: ctypes.CDLL) -> bool:
+    """Whether a loaded library is a pythonfmu 0.7 FMU binary (exports fmi2Instantiate, the reset, the marker)."""
+    return all(hasattr(dll, name) for name in ("fmi2Instantiate", EXPORT, MARKER))
+
+
 def release(dll: ctypes.CDLL) -> bool:
-    """Reset a loaded FMU binary's pythonfmu interpreter state; False if it is not a pythonfmu binary."""
-    try:
-        reset = getattr(dll, EXPORT)
-    except AttributeError:
+    """Reset a loaded FMU binary's pythonfmu interpreter state; False (and nothing called) if it is not one."""
+    if not is_pythonfmu_binary(dll):
         return False
+    reset = getattr(dll, EXPORT)
     reset.restype = None
     reset.argtypes = []
     reset()
     return True
 
 
-def loaded_libraries() -> list[Path]:
-    """Shared objects mapped into this process (Linux: /proc/self/maps; elsewhere an empty list)."""
-    maps = Path("/proc/self/maps")
-    if not sys.platform.startswith("linux") or not maps.is_file():
+class _DlPhdrInfo(ctypes.Structure):
+    _fields_ = [("dlpi_addr", ctypes.c_void_p), ("dlpi_name", ctypes.c_char_p)]  # the leading fields only
+
+
+_PHDR_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(_DlPhdrInfo), ctypes.c_size_t, ctypes.c_void_p)
+
+
+def loaded_libraries() -> list[str]:
+    """The shared objects loaded in this process, by the names the dynamic loader knows them under
+    (``dl_iterate_phdr``; what ``dlopen(name, RTLD_NOLOAD)`` matches, even once the file is deleted or was
+    reached through a symlink). An empty list where the C library has no ``dl_iterate_phdr``."""
+    try:
+        iterate = ctypes.CDLL(None).dl_iterate_phdr
+    except (OSError, AttributeError):
         return []
-    seen: dict[str, None] = {}
-    for line in maps.read_text().splitlines():
-        parts = line.split(maxsplit=5)
-        if len(parts) == 6 and parts[5].startswith("/"):
-            # a deleted file (fmpy removes its extraction folder) is still known to the loader by name
-            name = parts[5].removesuffix(" (deleted)")
-            if ".so" in Path(name).name:
-                seen.setdefault(name, None)
-    return [Path(p) for p in seen]
+    names: list[str] = []
+
+    def collect(info: Any, _size: int, _data: Any) -> int:
+        name = info.contents.dlpi_name
+        if name:
+            names.append(os.fsdecode(name))
+        return 0
+
+    callback = _PHDR_CALLBACK(collect)  # kept alive for the call
+    iterate.argtypes = [_PHDR_CALLBACK, ctypes.c_void_p]
+    iterate.restype = ctypes.c_int
+    iterate(callback, None)
+    return list(dict.fromkeys(names))
 
 
 def release_all() -> int:
-    """:func:`release` every loaded library that exports ``finalizePythonInterpreter``; how many."""
+    """:func:`release` every loaded pythonfmu binary; how many."""
     count = 0
-    for path in loaded_libraries():
+    for name in loaded_libraries():
         try:  # RTLD_NOLOAD: a handle to a library already loaded, never a new load
-            dll = ctypes.CDLL(str(path), mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+            dll = ctypes.CDLL(name, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
         except OSError:
-            continue  # not a library the loader knows by this name
-        if hasattr(dll, EXPORT) and hasattr(dll, "fmi2Instantiate"):
-            count += release(dll)
+            continue
+        count += release(dll)
     return count
 
 
