@@ -159,7 +159,14 @@ def heatmap(table: Mapping[str, np.ndarray], designs: Mapping[str, Design], path
                      "largest {xᵀQx ≤ c*} in the box (printed T–S model: not a certificate), slice x_d = dx_d = 0")
             ax.plot(e[:, 0], e[:, 1], color="white", lw=3.0)
             ax.plot(e[:, 0], e[:, 1], color="navy" if region.certified else "purple", lw=1.4, label=label)
-        else:
+        if region is not None and design.x0:
+            # the ellipsoid Theorem 2's LMI puts x0 in (what the paper draws); a certificate only inside the box
+            e1 = ellipse_slice(design.Q, level=1.0)
+            ax.plot(e1[:, 0], e1[:, 1], color="navy", lw=1.0, ls=":",
+                    label="design ellipsoid {xᵀQx ≤ 1} ∋ x0 (Theorem 2's LMI), slice x_d = dx_d = 0")
+            ax.plot([design.x0[2]], [design.x0[3]], marker="*", ms=9, color="navy", mec="white", ls="none",
+                    label="design x0 (phi0, dphi0)")
+        if region is None:
             ax.text(0.02, 0.02, "no certified region (LQR: no nonlinear certificate)", transform=ax.transAxes,
                     fontsize=7.5, color="0.15", bbox={"facecolor": "white", "alpha": 0.7, "lw": 0})
         b = design.box
