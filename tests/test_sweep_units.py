@@ -463,6 +463,7 @@ def test_certified_lines_count_only_nominal_starts_inside(designs):
         {"controller": "lqr", "m0": p.m0, "m1": p.m1, "l": p.l, "V0": 0.0, "stabilised": True},
     ]
     lines = certified_lines({"theorem2": d, "lqr": designs["lqr"]}, rows)
-    assert len(lines) == 1 and "theorem2" in lines[0]          # LQR has no certified region
+    assert len(lines) == 2 and "theorem2" in lines[0]          # LQR has no certified region
     assert lines[0].endswith("2 start(s) inside, 1 stabilised")
+    assert c < 1.0 and lines[1].endswith("3 start(s) inside, 2 stabilised")   # the design ellipsoid x'Qx <= 1
     assert f"c* = {c:.4g}" in lines[0]

@@ -182,4 +182,9 @@ def certified_lines(designs: dict, rows: list[dict]) -> list[str]:
                      f"x_d = dx_d = 0: |phi| <= {region.slice_phi:.3g} rad, |dphi| <= {region.slice_dphi:.3g} "
                      f"rad/s): {len(inside)} start(s) inside, {sum(bool(r['stabilised']) for r in inside)} "
                      f"stabilised{note}")
+        if design.x0:  # Theorem 2's LMI puts x0 in {x'Qx <= 1}: the paper's "certified" ellipsoid
+            in_design = [r for r in nominal if r["V0"] <= 1.0]
+            lines.append(f"  {'':10s} design ellipsoid x'Qx <= 1 (holds x0; not inside the box: no certificate "
+                         f"outside c*): {len(in_design)} start(s) inside, "
+                         f"{sum(bool(r['stabilised']) for r in in_design)} stabilised")
     return lines
