@@ -11,7 +11,7 @@ import re
 import sys
 import traceback
 from pathlib import Path
-from typing import Any, Callable, NoReturn, Sequence
+from typing import Any, NoReturn, Sequence
 
 import numpy as np
 
@@ -327,21 +327,6 @@ def cmd_plot(args) -> int:
     return 0
 
 
-def _checking_outputs(func: Callable[[argparse.Namespace], int], files: Sequence[tuple[str, str]] = (),
-                      folders: Sequence[tuple[str, str]] = ()) -> Callable[[argparse.Namespace], int]:
-    """``func`` with its output paths (``(dest, flag)`` pairs) checked first (for commands defined elsewhere)."""
-    def checked(args: argparse.Namespace) -> int:
-        for dest, flag in files:
-            if getattr(args, dest, None):
-                check_output_file(getattr(args, dest), flag)
-        for dest, flag in folders:
-            if getattr(args, dest, None):
-                check_output_dir(getattr(args, dest), flag)
-        return func(args)
-    checked.__doc__ = func.__doc__
-    return checked
-
-
 # ---- parser ----------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
@@ -410,11 +395,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .interop.command import add_parser as add_export_ssp
     from .sweep.command import add_parser as add_sweep_parser
-    e = add_export_ssp(sub)
-    e.set_defaults(func=_checking_outputs(e.get_default("func"), files=[("out", "--out")],
-                                          folders=[("osp_dir", "--osp-dir")]))
-    w = add_sweep_parser(sub)
-    w.set_defaults(func=_checking_outputs(w.get_default("func"), folders=[("out", "--out")]))
+    add_export_ssp(sub)
+    add_sweep_parser(sub)
     for command in sub.choices.values():
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                              help="show tracebacks on errors")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..atomic import check_output_dir, check_output_file
 from ..cosim.errors import SystemError_
 
 __all__ = ["add_parser", "cmd_export_ssp"]
@@ -54,6 +55,9 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     """Write ``--out`` (.ssp) and, with ``--osp-dir``, OspSystemStructure.xml + FMUs; print what was written."""
     from ..ssp import export_osp, export_ssp
 
+    check_output_file(args.out, "--out")
+    if args.osp_dir:
+        check_output_dir(args.osp_dir, "--osp-dir")
     system = _system(args.files)
     sets = _overrides(args.set)
     step = args.step if args.step is not None else (system.step or 1e-3)

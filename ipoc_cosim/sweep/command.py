@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..atomic import check_output_dir
 from .spec import ALGORITHMS, BATCHES_PER_WORKER, ENGINES, MAX_AUTO_BATCH
 
 #: Axes of the default grid (the modelling box); with --random an axis not given takes its range without N.
@@ -137,6 +138,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from .runner import SweepInterrupted, run_sweep
     from .spec import SweepSettings, SweepSpec
 
+    check_output_dir(args.out, "--out")
     designs = _designs(args)
     first = next(iter(designs.values())).params
     texts = {**{a: _axis_text(args, a) for a in DEFAULT_AXES},
