@@ -11,8 +11,8 @@ plant with masses m0, m1 and length l; the controller keeps its design model):
   meet the divergence criterion; ``message`` holds the error.
 * **ok**: the run reached ``stop`` without diverging.
 * A Ctrl-C is never a result: :func:`run_batch` raises KeyboardInterrupt, also when the interrupt landed
-  in an FMU's Python code (pythonfmu catches it and fails the step with fmi2Fatal, which would otherwise
-  read as an fmu_error).
+  in an FMU's Python code (pythonfmu catches it and fails the step with fmi2Fatal; :meth:`Master.run`
+  still reports it as CosimInterrupted, see :mod:`ipoc_cosim.cosim.interrupts`).
 * **stabilised**: ok and ``final_norm`` = max_i |x_i(stop)| <= ``tol`` (SI units).
 * peaks (peak_xd m, peak_u N, peak_phi rad, peak_dphi rad/s) are max |.| over the finite logged samples,
   for a diverged run only up to and including its first diverged sample (what follows depends on where
@@ -48,7 +48,6 @@ import numpy as np
 
 from ..closed_loop import CONTROLLER, PLANT, closed_loop_system
 from ..cosim import CosimError, CosimInterrupted, Master
-from ..cosim.interrupts import sigint_watch
 from ..design import Design
 from ..params import STATE_NAMES, Params
 from .spec import AXES, SweepSettings
@@ -304,14 +303,11 @@ def run_batch(job: Job, ids: Sequence[int], points: np.ndarray, plant_fmu: bytes
             evaluate = lambda pt: evaluate_fmu(master, job, pt)  # noqa: E731
         else:
             evaluate = lambda pt: evaluate_reference(job, pt)  # noqa: E731
-        pressed = stack.enter_context(sigint_watch())
         rows = []
         for pid, pt in zip(ids, points):
             row: dict[str, Any] = {"point_id": int(pid), "controller": job.controller}
             row.update({a: float(v) for a, v in zip(AXES, pt)})
-            row.update(evaluate(pt))
-            if pressed:  # a Ctrl-C that an FMU's Python code caught (it reports fmi2Fatal): not a result
-                raise KeyboardInterrupt
+            row.update(evaluate(pt))  # a Ctrl-C raises (Master.run: CosimInterrupted even inside an FMU)
             row["V0"] = lyapunov_v0(job.design, pt)
             rows.append(row)
     return rows
