@@ -229,7 +229,7 @@ def cmd_build(args) -> int:
 
 
 def _system_from_args(args):
-    from .cosim import System
+    from .ssp import load_system
     from .closed_loop import PLANT, closed_loop_system, x0_parameters
 
     files = [Path(f) for f in args.files]
@@ -239,7 +239,7 @@ def _system_from_args(args):
     sets = _assignments(args.set)
     x0 = x0_parameters(_floats(args.x0, 4, "--x0")) if args.x0 else {}
     if len(files) == 1 and (files[0].suffix.lower() in (".json", ".ssp", ".ssd") or files[0].is_dir()):
-        system = System.from_file(files[0])
+        system = load_system(files[0])
         if x0:
             names = [i.name for i in system.instances]
             if PLANT not in names:

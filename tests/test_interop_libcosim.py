@@ -176,5 +176,7 @@ def test_in_process_run_equals_the_isolated_one(built_fmus, runs, tmp_path):
 
 
 def test_osp_schema_is_found():
-    schema = libcosim.osp_schema()
+    from ipoc_cosim.ssp.osp import osp_schema
+
+    schema = osp_schema()
     assert schema is not None and schema.startswith(b"<xs:schema") and b"OspSystemStructure" in schema

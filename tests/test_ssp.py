@@ -13,11 +13,11 @@ from lxml import etree
 from ipoc_cosim import cli
 from ipoc_cosim.cosim import Master, System, simulate
 from ipoc_cosim.cosim.errors import SystemError_
-from ipoc_cosim.cosim.ssp import NS, read_ssp, schema_dir, validate_ssd, validate_ssv
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
 from ipoc_cosim.interop.command import add_parser
 from ipoc_cosim.params import PAPER
-from ipoc_cosim.ssp import OSP_FILE, export_osp, export_ssp, validate_osp
+from ipoc_cosim.ssp import (NS, OSP_FILE, export_osp, export_ssp, load_system, read_ssp, schema_dir, validate_osp,
+                            validate_ssd, validate_ssv)
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
@@ -131,7 +131,7 @@ def test_ssd_content(exported):
 
 
 def test_read_back(exported, system, tmp_path):
-    back = System.from_file(exported["gs"])
+    back = load_system(exported["gs"])
     assert [i.name for i in back.instances] == ["plant", "controller"]
     assert back.connections == system.connections
     assert (back.step, back.stop_time, back.start_time, back.algorithm) == (STEP, STOP, 0.0, "gauss-seidel")
@@ -142,7 +142,7 @@ def test_read_back(exported, system, tmp_path):
     with zipfile.ZipFile(exported["gs"]) as zf:
         zf.extractall(tmp_path / "unpacked")
     for source in (tmp_path / "unpacked", tmp_path / "unpacked" / "SystemStructure.ssd"):
-        again = System.from_file(source)
+        again = load_system(source)
         assert again.connections == back.connections
         assert [i.parameters for i in again.instances] == [i.parameters for i in back.instances]
         assert Path(again.instance("plant").fmu) == (tmp_path / "unpacked" / "resources" / "IpocPlant.fmu")
@@ -150,7 +150,7 @@ def test_read_back(exported, system, tmp_path):
 
 @pytest.mark.parametrize("key, algorithm", [("gs", "gauss-seidel"), ("jacobi", "jacobi")])
 def test_our_master_runs_the_ssp_as_the_direct_run(exported, direct, key, algorithm):
-    result = simulate(System.from_file(exported[key]))   # step, horizon, algorithm and values from the file
+    result = simulate(load_system(exported[key]))   # step, horizon, algorithm and values from the file
     assert result.algorithm == algorithm and result.steps == round(STOP / STEP)
     assert _max_dev(result, direct[algorithm]) <= 1e-12
 
@@ -208,12 +208,12 @@ def test_export_refuses_bad_input(system, tmp_path):
 
 def test_reading_refuses_bad_packages(exported, tmp_path):
     with pytest.raises(SystemError_, match="does not exist"):
-        System.from_file(tmp_path / "missing.ssp")
+        load_system(tmp_path / "missing.ssp")
     (tmp_path / "not.ssp").write_text("hello")
     with pytest.raises(SystemError_, match="not an SSP archive"):
-        System.from_file(tmp_path / "not.ssp")
+        load_system(tmp_path / "not.ssp")
     with pytest.raises(SystemError_, match="unknown kind"):
-        System.from_file(exported["osp"])
+        load_system(exported["osp"])
     # a connection to an undeclared connector
     ssd = _ssd(exported["gs"]).replace(b'endConnector="u"', b'endConnector="force"')
     bad = tmp_path / "bad.ssp"
@@ -232,9 +232,9 @@ def test_reading_refuses_bad_packages(exported, tmp_path):
         read_ssp(invalid)
 
 
-def test_system_from_file_reads_json(system, tmp_path):
+def test_load_system_reads_json(system, tmp_path):
     path = system.to_json(tmp_path / "system.json")
-    assert System.from_file(path) == System.from_json(path)
+    assert load_system(path) == System.from_json(path)
 
 
 # ---- the export-ssp command -----------------------------------------------------------------------------------
@@ -253,7 +253,7 @@ def test_export_ssp_command(built_fmus, tmp_path, capsys):
     assert code == 0
     text = capsys.readouterr().out
     assert f"wrote {out}" in text and OSP_FILE in text
-    back = System.from_file(out)
+    back = load_system(out)
     assert (back.step, back.stop_time, back.algorithm) == (2e-3, 4.0, "jacobi")
     assert back.instance("plant").parameters == {"phi0": 0.25}
     assert back.instance("controller").parameters == {"K[1,2]": -7.5}
@@ -261,7 +261,7 @@ def test_export_ssp_command(built_fmus, tmp_path, capsys):
     # a system file in, an archive out
     again = tmp_path / "again.ssp"
     assert _cli(["export-ssp", str(out), "--out", str(again)]) == 0
-    assert System.from_file(again).instance("controller").parameters == {"K[1,2]": -7.5}
+    assert load_system(again).instance("controller").parameters == {"K[1,2]": -7.5}
 
 
 def test_export_ssp_command_bad_input(built_fmus, tmp_path):

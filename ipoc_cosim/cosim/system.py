@@ -7,7 +7,8 @@ A system file is JSON::
      "step": 0.001, "stop_time": 20.0, "algorithm": "gauss-seidel"}
 
 FMU paths in the file are relative to the file's folder. Only structural checks
-happen here; variables are checked against the FMUs by the Master.
+happen here; variables are checked against the FMUs by the Master. SSP 1.0 files are read by
+:mod:`ipoc_cosim.ssp` (``load_system`` reads either kind).
 """
 
 from __future__ import annotations
@@ -252,25 +253,6 @@ class System:
         except json.JSONDecodeError as exc:
             raise SystemError_(f"system file {str(path)!r} is not valid JSON: {exc}") from None
         return cls.from_dict(spec, base_dir=path.resolve().parent)
-
-    @classmethod
-    def from_file(cls, path: str | os.PathLike) -> System:
-        """Read a system file by its kind: ``.json`` (:meth:`from_json`), or SSP 1.0 — an ``.ssp``
-        archive, an ``.ssd`` file or a folder holding ``SystemStructure.ssd`` (:func:`ipoc_cosim.cosim.ssp.read_ssp`:
-        instances, connections, parameter bindings, DefaultExperiment, step/algorithm annotation).
-        """
-        path = Path(path)
-        suffix = path.suffix.lower()
-        if suffix == ".json":
-            return cls.from_json(path)
-        if suffix in (".ssp", ".ssd") or path.is_dir():
-            from .ssp import read_ssp
-
-            return read_ssp(path)
-        if not path.exists():
-            raise SystemError_(f"system file {str(path)!r} does not exist")
-        raise SystemError_(f"system file {str(path)!r}: unknown kind {suffix or '(no suffix)'!r}; "
-                           f"use .json, .ssp or .ssd")
 
     def to_json(self, path: str | os.PathLike) -> Path:
         """Write the system file atomically, FMU paths relative to its folder."""

@@ -36,15 +36,14 @@ def _overrides(items: list[str] | None) -> dict[str, dict[str, float | bool | st
 
 
 def _system(files: list[str]):
-    from ..cosim import System
-    from ..ssp import resolve_system
+    from ..ssp import load_system, resolve_system
 
     paths = [Path(f) for f in files]
     for p in paths:
         if not p.exists():
             raise SystemError_(f"file not found: {p}")
     if len(paths) == 1 and (paths[0].suffix.lower() in (".json", ".ssp", ".ssd") or paths[0].is_dir()):
-        return System.from_file(paths[0])
+        return load_system(paths[0])
     if len(paths) == 2 and all(p.suffix.lower() == ".fmu" for p in paths):
         return resolve_system((paths[0], paths[1]))
     raise SystemError_("export-ssp takes a plant FMU and a controller FMU, or one system file "

@@ -69,7 +69,7 @@ from ..cosim import CosimResult, System, count_steps
 from ..cosim.errors import SystemError_
 from ..cosim.system import group_parameter_overrides
 
-__all__ = ["LibcosimError", "available", "version", "osp_schema", "run_system", "run_osp", "run_ssp"]
+__all__ = ["LibcosimError", "available", "version", "run_system", "run_osp", "run_ssp"]
 
 NS_PER_S = 1_000_000_000
 _REAL, _INTEGER, _STRING, _BOOLEAN = 0, 1, 2, 3          # cosim_variable_type
@@ -134,27 +134,6 @@ def version() -> str:
     fn.restype, fn.argtypes = _Version, []
     v = fn()
     return f"{v.major}.{v.minor}.{v.patch}"
-
-
-@lru_cache(maxsize=1)
-def osp_schema() -> bytes | None:
-    """The OspSystemStructure XSD that libcosim validates configurations against (embedded in libcosimc,
-    extracted from the shared library); None if libcosimpy is missing or the schema is not found."""
-    try:
-        from libcosimpy import _internal
-    except ImportError:
-        return None
-    folder = Path(_internal.__file__).resolve().parent / "libcosimc"
-    for name in ("libcosimc.so", "cosimc.dll"):
-        lib = folder / name
-        if lib.is_file():
-            data = lib.read_bytes()
-            marker = data.find(b'targetNamespace="http://opensimulationplatform.com/MSMI/OSPSystemStructure"')
-            start = data.rfind(b"<xs:schema", 0, marker) if marker >= 0 else -1
-            end = data.find(b"</xs:schema>", marker)
-            if start >= 0 and end > start:
-                return data[start:end + len(b"</xs:schema>")]
-    return None
 
 
 # ---- one execution --------------------------------------------------------------------------------------
@@ -558,7 +537,7 @@ def run_ssp(path: "str | os.PathLike[str]", stop_time: float | None = None, *, s
 
 def _run_ssp(path: str, stop_time: float | None, step: float | None, log_inputs: Sequence[str],
              log_level: str) -> CosimResult:
-    from ..cosim.ssp import read_ssp
+    from ..ssp.read import read_ssp
 
     _set_log_level(log_level)
     path = Path(path)

@@ -27,91 +27,23 @@ import tempfile
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path, PurePosixPath
 from typing import Any
 from urllib.parse import unquote, urlparse
 
 from ..atomic import atomic_write
-from .errors import SystemError_
-from .system import ALGORITHMS, Connection, Instance, ParameterValue, System
+from ..cosim.errors import SystemError_
+from ..cosim.system import ALGORITHMS, Connection, Instance, ParameterValue, System
+from .schema import (FMU_MIME, MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE,
+                     PARAMETER_SET_MIME, SSD_NAME, validate_ssd, validate_ssv)
 
-__all__ = [
-    "NS", "MASTER_ANNOTATION", "MASTER_NAMESPACE", "OSP_ANNOTATION", "OSP_NAMESPACE", "SSD_NAME",
-    "read_ssp", "schema_dir", "validate_ssd", "validate_ssv",
-]
-
-#: XML namespaces of SSP 1.0 (prefix -> URI), plus the OSP annotation namespace.
-NS: dict[str, str] = {
-    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-}
-#: Annotation type and element namespace of this project's master settings (step, algorithm).
-MASTER_ANNOTATION = "org.ipoc-cosim.master"
-MASTER_NAMESPACE = "urn:ipoc-cosim:ssp:master:1"
-#: libcosim's annotation: ``<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="..."/></osp:Algorithm>``.
-OSP_ANNOTATION = "com.opensimulationplatform"
-OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
-#: The default SSD inside an SSP archive.
-SSD_NAME = "SystemStructure.ssd"
-FMU_MIME = "application/x-fmu-sharedlibrary"
-PARAMETER_SET_MIME = "application/x-ssp-parameter-set"
+__all__ = ["read_ssp"]
 
 _CACHE_ENV = "IPOC_COSIM_SSP_CACHE"
 
 
 def _q(prefix: str, tag: str) -> str:
     return f"{{{NS[prefix]}}}{tag}"
-
-
-# ---- schemas ----------------------------------------------------------------------------------------
-def schema_dir() -> Path | None:
-    """Folder of the SSP 1.0 XSDs shipped with fmpy (``fmpy/ssp/schema``), or None if not installed."""
-    try:
-        import fmpy
-    except ImportError:
-        return None
-    folder = Path(fmpy.__file__).resolve().parent / "ssp" / "schema"
-    return folder if (folder / "SystemStructureDescription.xsd").is_file() else None
-
-
-@lru_cache(maxsize=None)
-def _schema(name: str) -> Any:
-    from lxml import etree
-
-    folder = schema_dir()
-    if folder is None:
-        return None
-    return etree.XMLSchema(etree.parse(str(folder / name)))
-
-
-def _validate(xml: bytes, schema_file: str, what: str) -> list[str]:
-    from lxml import etree
-
-    try:
-        doc = etree.fromstring(xml)
-    except etree.XMLSyntaxError as exc:
-        return [f"{what}: not well-formed XML: {exc}"]
-    schema = _schema(schema_file)
-    if schema is None:
-        return []
-    if schema.validate(doc):
-        return []
-    return [f"{what}:{e.line}: {e.message}" for e in schema.error_log]
-
-
-def validate_ssd(xml: bytes, what: str = SSD_NAME) -> list[str]:
-    """Problems of an SSD document against SystemStructureDescription.xsd (SSP 1.0); [] if valid.
-
-    Only well-formedness is checked when the schema is not installed (see :func:`schema_dir`).
-    """
-    return _validate(xml, "SystemStructureDescription.xsd", what)
-
-
-def validate_ssv(xml: bytes, what: str = "parameter set") -> list[str]:
-    """Problems of an SSV document against SystemStructureParameterValues.xsd (SSP 1.0); [] if valid."""
-    return _validate(xml, "SystemStructureParameterValues.xsd", what)
 
 
 # ---- sources: an archive or a folder -----------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Export a co-simulation system for other tools: an SSP 1.0 package and an OSP system structure (libcosim).
+"""Write a co-simulation system as an SSP 1.0 package (:func:`export_ssp`), and the checks every export shares.
 
 * :func:`export_ssp` writes ``system.ssp``, a zip holding
 
@@ -15,12 +15,8 @@
   Before anything is written, every connection and start value is checked against the FMUs' modelDescriptions
   by the master's own checks (:class:`~ipoc_cosim.cosim.wiring.Wiring`: variables exist, output -> input, same type, settable parameters), and the SSD
   and SSV documents are validated against the SSP 1.0 schemas fmpy ships.
-  :func:`ipoc_cosim.cosim.ssp.read_ssp` (``System.from_file``) reads the archive back.
-* :func:`export_osp` writes ``OspSystemStructure.xml`` (libcosim's own format, version 0.1) with the FMUs
-  beside it: BaseStepSize, StartTime, EndTime, algorithm ``fixedStep``, the simulators with their
-  ``InitialValues`` and one ``VariableConnection`` per connection. libcosim's fixed-step algorithm is Jacobi:
-  a system exported for Gauss–Seidel runs Jacobi there (the file says so in a comment). The document is
-  validated against the OSP schema embedded in libcosimc when libcosimpy is installed.
+  :func:`ipoc_cosim.ssp.read_ssp` (or :func:`ipoc_cosim.ssp.load_system`) reads the archive back.
+* :func:`resolve_system` and :func:`export_members` are shared with the OSP writer (:mod:`.osp`).
 
 Real values are written with ``repr`` (shortest round-trip form), so they are read back bit-exact.
 """
@@ -36,18 +32,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .atomic import atomic_write
-from .cosim.errors import SystemError_
-from .cosim.fmu import ModelInterface
-from .cosim.ssp import (MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE, SSD_NAME,
-                        validate_ssd, validate_ssv)
-from .cosim.system import ALGORITHMS, Instance, ParameterValue, System, group_parameter_overrides
-from .cosim.wiring import Wiring
+from ..atomic import atomic_write
+from ..cosim.errors import SystemError_
+from ..cosim.fmu import ModelInterface
+from ..cosim.system import ALGORITHMS, Instance, ParameterValue, System, group_parameter_overrides
+from ..cosim.wiring import Wiring
+from .schema import (MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE, SSD_NAME, validate_ssd,
+                     validate_ssv)
 
-__all__ = ["OSP_FILE", "export_ssp", "export_osp", "resolve_system", "validate_osp"]
+__all__ = ["Member", "check_experiment", "export_members", "export_ssp", "resolve_system", "xml_value", "type_tag"]
 
-OSP_FILE = "OspSystemStructure.xml"
-OSP_CONFIG_NAMESPACE = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 _TOOL = "ipoc_cosim"
 _SAFE = re.compile(r"[^A-Za-z0-9_.\-]+")
 
@@ -56,7 +50,7 @@ ParameterOverrides = Mapping[str, Mapping[str, ParameterValue]]
 
 # ---- the system and its FMUs ----------------------------------------------------------------------------
 @dataclass(frozen=True)
-class _Member:
+class Member:
     """One instance as exported: its FMU bytes and file name, model description, start values."""
 
     name: str
@@ -72,7 +66,7 @@ def resolve_system(system_or_fmus: Any) -> System:
     if isinstance(system_or_fmus, System):
         return system_or_fmus
     if isinstance(system_or_fmus, (list, tuple)) and len(system_or_fmus) == 2:
-        from .closed_loop import closed_loop_system
+        from ..closed_loop import closed_loop_system
 
         return closed_loop_system(system_or_fmus[0], system_or_fmus[1])
     raise SystemError_("export needs a System or a (plant FMU, controller FMU) pair, got "
@@ -88,7 +82,7 @@ def _fmu_bytes(inst: Instance) -> bytes:
     return path.read_bytes()
 
 
-def _members(system: System, parameters: ParameterOverrides | None) -> list[_Member]:
+def export_members(system: System, parameters: ParameterOverrides | None) -> list[Member]:
     """Read every FMU's modelDescription and check the system against them before anything is written."""
     from fmpy import read_model_description
 
@@ -117,11 +111,11 @@ def _members(system: System, parameters: ParameterOverrides | None) -> list[_Mem
         values: dict[str, ParameterValue] = {}
         for given in (inst.parameters, overrides.get(inst.name, {})):
             values.update({k: v for k, (_, v) in wiring.resolve_parameters(i, given).items()})
-        members.append(_Member(inst.name, data, file_name, md, values))
+        members.append(Member(inst.name, data, file_name, md, values))
     return members
 
 
-def _check_experiment(step: Any, stop_time: Any, start_time: Any, algorithm: Any) -> tuple[float, float | None, float, str]:
+def check_experiment(step: Any, stop_time: Any, start_time: Any, algorithm: Any) -> tuple[float, float | None, float, str]:
     import math
 
     def number(v: Any, what: str) -> float:
@@ -137,7 +131,7 @@ def _check_experiment(step: Any, stop_time: Any, start_time: Any, algorithm: Any
     start = number(0.0 if start_time is None else start_time, "start_time")
     stop = None if stop_time is None else number(stop_time, "stop_time")
     if stop is not None:
-        from .cosim import count_steps
+        from ..cosim import count_steps
 
         count_steps(start, stop, step)  # refuses a step that does not divide the horizon
     if algorithm not in ALGORITHMS:
@@ -146,7 +140,7 @@ def _check_experiment(step: Any, stop_time: Any, start_time: Any, algorithm: Any
 
 
 # ---- SSD / SSV ----------------------------------------------------------------------------------------------
-def _xml_value(value: ParameterValue) -> str:
+def xml_value(value: ParameterValue) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
@@ -154,11 +148,11 @@ def _xml_value(value: ParameterValue) -> str:
     return str(value)
 
 
-def _type_tag(value_type: str) -> str:
+def type_tag(value_type: str) -> str:
     return "Integer" if value_type == "Enumeration" else value_type
 
 
-def _ssv(member: _Member) -> bytes:
+def _ssv(member: Member) -> bytes:
     from lxml import etree
 
     E = etree.Element
@@ -169,10 +163,10 @@ def _ssv(member: _Member) -> bytes:
     for name, value in member.values.items():
         p = etree.SubElement(params, f"{{{NS['ssv']}}}Parameter", name=name)
         var = by_name[name]
-        attrs = {"value": _xml_value(value)}
+        attrs = {"value": xml_value(value)}
         if var.type == "Real" and getattr(var, "unit", None):
             attrs["unit"] = var.unit
-        etree.SubElement(p, f"{{{NS['ssv']}}}{_type_tag(var.type)}", attrs)
+        etree.SubElement(p, f"{{{NS['ssv']}}}{type_tag(var.type)}", attrs)
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
@@ -194,7 +188,7 @@ def _unit_element(parent: Any, unit: Any) -> None:
     etree.SubElement(u, f"{{{NS['ssc']}}}BaseUnit", attrs)
 
 
-def _ssd(system: System, members: list[_Member], name: str, step: float, stop: float | None, start: float,
+def _ssd(system: System, members: list[Member], name: str, step: float, stop: float | None, start: float,
          algorithm: str) -> bytes:
     from lxml import etree
 
@@ -253,7 +247,7 @@ def _ssd(system: System, members: list[_Member], name: str, step: float, stop: f
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
-def _ssv_name(member: _Member) -> str:
+def _ssv_name(member: Member) -> str:
     return _SAFE.sub("_", member.name) + ".ssv"
 
 
@@ -271,11 +265,11 @@ def export_ssp(system_or_fmus: Any, path: "str | os.PathLike[str]", *, step: flo
     :class:`SystemError_` naming the offender, and nothing is written).
     """
     system = resolve_system(system_or_fmus)
-    step_, stop, start, alg = _check_experiment(
+    step_, stop, start, alg = check_experiment(
         step if step is not None else system.step, stop_time if stop_time is not None else system.stop_time,
         start_time if start_time is not None else system.start_time, algorithm or system.algorithm or "gauss-seidel")
     path = Path(path)
-    members = _members(system, parameters)
+    members = export_members(system, parameters)
     ssd = _ssd(system, members, name or path.stem or "system", step_, stop, start, alg)
     problems = validate_ssd(ssd)
     files: dict[str, bytes] = {SSD_NAME: ssd}
@@ -297,83 +291,3 @@ def export_ssp(system_or_fmus: Any, path: "str | os.PathLike[str]", *, step: flo
                             else zipfile.ZIP_DEFLATED)
 
     return atomic_write(path, write)
-
-
-# ---- OSP system structure ---------------------------------------------------------------------------------
-def export_osp(system_or_fmus: Any, directory: "str | os.PathLike[str]", *, step: float | None = None,
-               stop_time: float | None = None, start_time: float | None = None, algorithm: str | None = None,
-               parameters: ParameterOverrides | None = None) -> Path:
-    """Write ``directory/OspSystemStructure.xml`` and the FMUs beside it (libcosim's configuration format).
-
-    Arguments as for :func:`export_ssp`. Returns the XML file's path. The XML is validated against the OSP
-    schema embedded in libcosimc if libcosimpy is installed (:func:`ipoc_cosim.interop.libcosim.osp_schema`),
-    else parsed back.
-    """
-    from lxml import etree
-
-    system = resolve_system(system_or_fmus)
-    step_, stop, start, alg = _check_experiment(
-        step if step is not None else system.step, stop_time if stop_time is not None else system.stop_time,
-        start_time if start_time is not None else system.start_time, algorithm or system.algorithm or "gauss-seidel")
-    members = _members(system, parameters)
-    N = OSP_CONFIG_NAMESPACE
-    root = etree.Element(f"{{{N}}}OspSystemStructure", nsmap={None: N}, version="0.1")
-    if alg != "jacobi":
-        root.append(etree.Comment(f" exported from a {alg} system: libcosim's fixedStep algorithm steps every "
-                                  f"simulator on the previous step's values (Jacobi) "))
-    etree.SubElement(root, f"{{{N}}}StartTime").text = repr(start)
-    if stop is not None:
-        etree.SubElement(root, f"{{{N}}}EndTime").text = repr(stop)
-    etree.SubElement(root, f"{{{N}}}BaseStepSize").text = repr(step_)
-    etree.SubElement(root, f"{{{N}}}Algorithm").text = "fixedStep"
-    sims = etree.SubElement(root, f"{{{N}}}Simulators")
-    for m in members:
-        sim = etree.SubElement(sims, f"{{{N}}}Simulator", name=m.name, source=m.file_name, stepSize=repr(step_))
-        if m.values:
-            ivs = etree.SubElement(sim, f"{{{N}}}InitialValues")
-            by_name = {v.name: v for v in m.md.modelVariables}
-            for var_name, value in m.values.items():
-                iv = etree.SubElement(ivs, f"{{{N}}}InitialValue", variable=var_name)
-                etree.SubElement(iv, f"{{{N}}}{_type_tag(by_name[var_name].type)}", value=_xml_value(value))
-    if system.connections:
-        conns = etree.SubElement(root, f"{{{N}}}Connections")
-        for c in system.connections:
-            vc = etree.SubElement(conns, f"{{{N}}}VariableConnection")
-            etree.SubElement(vc, f"{{{N}}}Variable", simulator=c.source_instance, name=c.source_variable)
-            etree.SubElement(vc, f"{{{N}}}Variable", simulator=c.target_instance, name=c.target_variable)
-    xml = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
-    problems = validate_osp(xml)
-    if problems:
-        raise SystemError_(f"the exported {OSP_FILE} would not be valid: " + "; ".join(problems[:5]))
-    folder = Path(directory)
-    for m in members:
-        target = folder / m.file_name
-        if not (target.is_file() and target.read_bytes() == m.data):
-            atomic_write(target, lambda handle, data=m.data: handle.write(data))
-    return atomic_write(folder / OSP_FILE, lambda handle: handle.write(xml))
-
-
-def validate_osp(xml: bytes) -> list[str]:
-    """Problems of an OspSystemStructure document against libcosim's embedded schema; [] if valid.
-
-    Without libcosimpy only well-formedness and the root element are checked.
-    """
-    from lxml import etree
-
-    try:
-        doc = etree.fromstring(xml)
-    except etree.XMLSyntaxError as exc:
-        return [f"{OSP_FILE}: not well-formed XML: {exc}"]
-    if doc.tag != f"{{{OSP_CONFIG_NAMESPACE}}}OspSystemStructure":
-        return [f"{OSP_FILE}: the root element is {doc.tag}, expected OspSystemStructure"]
-    try:
-        from .interop.libcosim import osp_schema
-        schema_text = osp_schema()
-    except ImportError:
-        schema_text = None
-    if schema_text is None:
-        return []
-    schema = etree.XMLSchema(etree.fromstring(schema_text))
-    if schema.validate(doc):
-        return []
-    return [f"{OSP_FILE}:{e.line}: {e.message}" for e in schema.error_log]
