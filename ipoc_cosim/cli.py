@@ -16,12 +16,13 @@ from typing import Any, NoReturn, Sequence
 import numpy as np
 
 from .atomic import check_output_dir, check_output_file
+from .errors import InputError
 
 EXIT_FAILURE, EXIT_USAGE = 1, 2
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
 
-class UsageError(ValueError):
+class UsageError(InputError):
     """Bad command-line input."""
 
 

@@ -20,6 +20,7 @@ import cvxpy as cp
 import numpy as np
 
 from .design import Certificate, Design
+from .errors import RunError
 from .memberships import N_RULES
 from .params import initial_state
 from .ts_model import TSModel
@@ -32,7 +33,7 @@ NV = NZ + 4 * N_RULES
 _TRIU = [(a, b) for a in range(4) for b in range(a, 4)]
 
 
-class DesignError(RuntimeError):
+class DesignError(RunError):
     """An LMI problem was infeasible, the solver failed, or the certificate did not hold."""
 
     def __init__(self, theorem: str, options: dict, status: str, detail: str = "") -> None:

@@ -29,7 +29,7 @@ from ipoc_cosim.cosim import (
     Instance,
     Master,
     System,
-    SystemError_,
+    SystemSpecError,
     read_csv,
     simulate,
 )
@@ -350,7 +350,7 @@ def test_missing_dependencies_mean_all_inputs(fmus):
         instances=(Instance("plant", fmus["linear_raw"]), Instance("ctrl", fmus["gain"])),
         connections=("plant.x -> ctrl.x", "ctrl.y -> plant.u"),
     )
-    with pytest.raises(SystemError_, match=r"algebraic loop: .*plant\.x"):
+    with pytest.raises(SystemSpecError, match=r"algebraic loop: .*plant\.x"):
         Master(system, step=0.1)
     open_loop = System(instances=(Instance("plant", fmus["linear_raw"]), Instance("ctrl", fmus["gain"])),
                        connections=("plant.x -> ctrl.x",))

@@ -17,7 +17,7 @@ pytest.importorskip("libcosimpy")
 
 from ipoc_cosim import reference  # noqa: E402
 from ipoc_cosim.cosim import CosimResult, Instance, System, simulate  # noqa: E402
-from ipoc_cosim.cosim.errors import SystemError_  # noqa: E402
+from ipoc_cosim.cosim.errors import SystemSpecError  # noqa: E402
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters  # noqa: E402
 from ipoc_cosim.interop import libcosim  # noqa: E402
 from ipoc_cosim.params import PAPER, STATE_NAMES  # noqa: E402
@@ -113,15 +113,15 @@ def test_fmus_as_bytes_and_parameter_overrides(built_fmus):
 
 
 def test_bad_arguments_are_refused(system):
-    with pytest.raises(SystemError_, match="whole number of ns"):
+    with pytest.raises(SystemSpecError, match="whole number of ns"):
         libcosim.run_system(system, 1.0, step=1.0000005e-3)
-    with pytest.raises(SystemError_, match="does not divide"):
+    with pytest.raises(SystemSpecError, match="does not divide"):
         libcosim.run_system(system, 1.0, step=3e-3)
-    with pytest.raises(SystemError_, match="no variable 'nope'"):
+    with pytest.raises(SystemSpecError, match="no variable 'nope'"):
         libcosim.run_system(system, 0.1, step=1e-3, parameters={"plant": {"nope": 1.0}})
-    with pytest.raises(SystemError_, match="cannot be set"):
+    with pytest.raises(SystemSpecError, match="cannot be set"):
         libcosim.run_system(system, 0.1, step=1e-3, parameters={"plant": {"u": 1.0}})  # connected input
-    with pytest.raises(SystemError_, match="log_inputs"):
+    with pytest.raises(SystemSpecError, match="log_inputs"):
         libcosim.run_system(system, 0.1, step=1e-3, log_inputs=["plant.x_d"])
 
 

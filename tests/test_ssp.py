@@ -12,7 +12,7 @@ from lxml import etree
 
 from ipoc_cosim import cli
 from ipoc_cosim.cosim import Master, System, simulate
-from ipoc_cosim.cosim.errors import SystemError_
+from ipoc_cosim.cosim.errors import SystemSpecError
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
 from ipoc_cosim.interop.command import add_parser
 from ipoc_cosim.params import PAPER
@@ -191,28 +191,28 @@ def test_osp_notes_a_gauss_seidel_system(system, tmp_path):
 
 # ---- bad input ----------------------------------------------------------------------------------------------
 def test_export_refuses_bad_input(system, tmp_path):
-    with pytest.raises(SystemError_, match="does not divide"):
+    with pytest.raises(SystemSpecError, match="does not divide"):
         export_ssp(system, tmp_path / "a.ssp", step=3e-3, stop_time=STOP)
-    with pytest.raises(SystemError_, match="unknown parameter 'nope'; settable: m0, "):
+    with pytest.raises(SystemSpecError, match="unknown parameter 'nope'; settable: m0, "):
         export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"plant": {"nope": 1.0}})
-    with pytest.raises(SystemError_, match="cannot be set"):
+    with pytest.raises(SystemSpecError, match="cannot be set"):
         export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"plant": {"x_d": 1.0}})
-    with pytest.raises(SystemError_, match="is Boolean"):
+    with pytest.raises(SystemSpecError, match="is Boolean"):
         export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"controller": {"region": "maybe"}})
-    with pytest.raises(SystemError_, match="unknown instance"):
+    with pytest.raises(SystemSpecError, match="unknown instance"):
         export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"ghost": {"a": 1.0}})
-    with pytest.raises(SystemError_, match="needs a communication step"):
+    with pytest.raises(SystemSpecError, match="needs a communication step"):
         export_ssp(system, tmp_path / "a.ssp")
     assert not (tmp_path / "a.ssp").exists()
 
 
 def test_reading_refuses_bad_packages(exported, tmp_path):
-    with pytest.raises(SystemError_, match="does not exist"):
+    with pytest.raises(SystemSpecError, match="does not exist"):
         load_system(tmp_path / "missing.ssp")
     (tmp_path / "not.ssp").write_text("hello")
-    with pytest.raises(SystemError_, match="not an SSP archive"):
+    with pytest.raises(SystemSpecError, match="not an SSP archive"):
         load_system(tmp_path / "not.ssp")
-    with pytest.raises(SystemError_, match="unknown kind"):
+    with pytest.raises(SystemSpecError, match="unknown kind"):
         load_system(exported["osp"])
     # a connection to an undeclared connector
     ssd = _ssd(exported["gs"]).replace(b'endConnector="u"', b'endConnector="force"')
@@ -220,7 +220,7 @@ def test_reading_refuses_bad_packages(exported, tmp_path):
     with zipfile.ZipFile(exported["gs"]) as src, zipfile.ZipFile(bad, "w") as dst:
         for name in src.namelist():
             dst.writestr(name, ssd if name == "SystemStructure.ssd" else src.read(name))
-    with pytest.raises(SystemError_, match="declares no connector 'force'"):
+    with pytest.raises(SystemSpecError, match="declares no connector 'force'"):
         read_ssp(bad)
     # schema violations are reported before anything else
     invalid = tmp_path / "invalid.ssp"
@@ -228,7 +228,7 @@ def test_reading_refuses_bad_packages(exported, tmp_path):
         for name in src.namelist():
             data = src.read(name)
             dst.writestr(name, data.replace(b'kind="input"', b'kind="sideways"') if name.endswith(".ssd") else data)
-    with pytest.raises(SystemError_, match="not valid SSP 1.0"):
+    with pytest.raises(SystemSpecError, match="not valid SSP 1.0"):
         read_ssp(invalid)
 
 
@@ -265,11 +265,11 @@ def test_export_ssp_command(built_fmus, tmp_path, capsys):
 
 
 def test_export_ssp_command_bad_input(built_fmus, tmp_path):
-    with pytest.raises(SystemError_, match="instance.variable=value"):
+    with pytest.raises(SystemSpecError, match="instance.variable=value"):
         _cli(["export-ssp", str(built_fmus["plant"]), str(built_fmus["theorem1"]), "--set", "phi0=1"])
-    with pytest.raises(SystemError_, match="file not found"):
+    with pytest.raises(SystemSpecError, match="file not found"):
         _cli(["export-ssp", str(tmp_path / "nope.fmu"), str(built_fmus["theorem1"])])
-    with pytest.raises(SystemError_, match="takes a plant FMU and a controller FMU"):
+    with pytest.raises(SystemSpecError, match="takes a plant FMU and a controller FMU"):
         _cli(["export-ssp", str(built_fmus["plant"])])
 
 
@@ -315,13 +315,13 @@ def test_export_checks_the_system_against_the_fmus(built_fmus, tmp_path, case):
     """The export refuses what the master refuses, with the master's message, and writes nothing."""
     system = System.from_json(_bad_system_file(tmp_path, built_fmus, case))
     message = BAD_SYSTEMS[case][2]
-    with pytest.raises(SystemError_) as from_export:
+    with pytest.raises(SystemSpecError) as from_export:
         export_ssp(system, tmp_path / "out.ssp", step=STEP, stop_time=STOP)
     assert str(from_export.value).startswith(message)
-    with pytest.raises(SystemError_) as from_osp:
+    with pytest.raises(SystemSpecError) as from_osp:
         export_osp(system, tmp_path / "osp", step=STEP, stop_time=STOP)
     assert str(from_osp.value) == str(from_export.value)
-    with pytest.raises(SystemError_) as from_master:
+    with pytest.raises(SystemSpecError) as from_master:
         Master(system, step=STEP)
     assert str(from_master.value) == str(from_export.value)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["system.json"]

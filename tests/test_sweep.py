@@ -342,7 +342,7 @@ def test_ctrl_c_inside_an_fmu_is_not_a_result(designs, sweep_fmus, delay):
 def test_a_busy_master_is_closed_only_when_its_batch_ends(designs, sweep_fmus):
     """clear_cache from another thread (the runner's client.run after Ctrl-C) while a batch runs on a
     Master: it leaves the cache at once but stays usable until the batch releases it."""
-    from ipoc_cosim.cosim import SystemError_
+    from ipoc_cosim.cosim import SystemSpecError
     from ipoc_cosim.sweep.evaluate import clear_cache, leased_master
 
     plant, ctrl = sweep_fmus["plant"], sweep_fmus["lqr"]
@@ -352,11 +352,11 @@ def test_a_busy_master_is_closed_only_when_its_batch_ends(designs, sweep_fmus):
         assert cache_size() == 1
         assert clear_cache() == 1 and cache_size() == 0
         assert master.run(0.2, progress=False).status == "completed"  # not closed under the batch
-    with pytest.raises(SystemError_, match="closed"):
+    with pytest.raises(SystemSpecError, match="closed"):
         master.run(0.2, progress=False)
     idle = cached_master(job, plant, ctrl)
     assert clear_cache() == 1
-    with pytest.raises(SystemError_, match="closed"):
+    with pytest.raises(SystemSpecError, match="closed"):
         idle.run(0.2, progress=False)
 
 

@@ -11,7 +11,7 @@ with :func:`simulate` (one shot) or a reusable :class:`Master`::
     result["plant.x"]
 """
 
-from .errors import CosimError, CosimInterrupted, SystemError_
+from .errors import CosimError, CosimInterrupted, SystemSpecError
 from .master import Master, count_steps, simulate
 from .recorder import (
     CosimResult,
@@ -32,7 +32,7 @@ __all__ = [
     "Instance",
     "Master",
     "System",
-    "SystemError_",
+    "SystemSpecError",
     "atomic_write",
     "count_steps",
     "read_csv",

@@ -5,15 +5,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+from ..errors import InputError, RunError
+
 if TYPE_CHECKING:  # pragma: no cover - import for type hints only
     from .recorder import CosimResult
 
 
-class SystemError_(ValueError):
+class SystemSpecError(InputError):
     """An invalid system description, FMU, or simulation argument (one-line message)."""
 
 
-class CosimError(RuntimeError):
+class CosimError(RunError):
     """A co-simulation that started but stopped early.
 
     Attributes:

@@ -39,8 +39,9 @@ from fmpy.model_description import (
     read_model_description,
 )
 
+from ..errors import RunError
 from . import pythonfmu_exit
-from .errors import SystemError_
+from .errors import SystemSpecError
 
 LOG_KEEP = 50
 STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
@@ -209,7 +210,7 @@ class FmuArchive:
 def open_fmu(source: Path | bytes, label: str) -> FmuArchive:
     """Validate and extract an FMI 2.0 co-simulation FMU (path or bytes).
 
-    Raises SystemError_ (a ValueError) for a missing file, a non-FMU, a wrong FMI
+    Raises SystemSpecError (a ValueError) for a missing file, a non-FMU, a wrong FMI
     version, no CoSimulation interface, or no binary for this platform.
     """
     if isinstance(source, bytes):
@@ -218,15 +219,15 @@ def open_fmu(source: Path | bytes, label: str) -> FmuArchive:
     else:
         path = Path(source)
         if not path.is_file():
-            raise SystemError_(f"{label}: FMU file {str(path)!r} does not exist")
+            raise SystemSpecError(f"{label}: FMU file {str(path)!r} does not exist")
         opener = path
         where = f"{label} ({str(path)!r})"
     if not zipfile.is_zipfile(opener):
-        raise SystemError_(f"{where} is not an FMU: not a zip archive")
+        raise SystemSpecError(f"{where} is not an FMU: not a zip archive")
     with zipfile.ZipFile(opener) as archive:
         names = set(archive.namelist())
         if "modelDescription.xml" not in names:
-            raise SystemError_(f"{where} is not an FMU: no modelDescription.xml in the archive")
+            raise SystemSpecError(f"{where} is not an FMU: no modelDescription.xml in the archive")
         md = _read_description(opener, where)
         _check_description(md, names, where)
         unzipdir = Path(tempfile.mkdtemp(prefix="ipoc_cosim_fmu_"))
@@ -245,20 +246,20 @@ def _read_description(source: Path | io.BytesIO, where: str) -> ModelDescription
         return read_model_description(source)
     except ValidationError as exc:
         problems = "; ".join(exc.problems[:3])
-        raise SystemError_(f"{where}: invalid modelDescription.xml: {problems}") from None
+        raise SystemSpecError(f"{where}: invalid modelDescription.xml: {problems}") from None
     except Exception as exc:  # noqa: BLE001 - any parse failure means an unusable FMU
-        raise SystemError_(f"{where}: unreadable modelDescription.xml: {exc}") from None
+        raise SystemSpecError(f"{where}: unreadable modelDescription.xml: {exc}") from None
 
 
 def _check_description(md: ModelDescription, names: set[str], where: str) -> None:
     if md.fmiVersion != "2.0":
-        raise SystemError_(f"{where}: FMI version {md.fmiVersion} is not supported; only FMI 2.0")
+        raise SystemSpecError(f"{where}: FMI version {md.fmiVersion} is not supported; only FMI 2.0")
     if md.coSimulation is None:
-        raise SystemError_(f"{where}: the FMU has no CoSimulation interface (Model Exchange only)")
+        raise SystemSpecError(f"{where}: the FMU has no CoSimulation interface (Model Exchange only)")
     binary = f"binaries/{fmpy.platform}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
     if binary not in names:
         platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
-        raise SystemError_(
+        raise SystemSpecError(
             f"{where}: no binary for this platform ({fmpy.platform}); binaries for: {', '.join(platforms) or 'none'}"
         )
 
@@ -267,7 +268,7 @@ def _check_description(md: ModelDescription, names: set[str], where: str) -> Non
 # running instance
 
 
-class FmiCallFailed(Exception):
+class FmiCallFailed(RunError):
     """Internal: an FMI call returned a status worse than fmi2Warning."""
 
     def __init__(self, slave: Slave, function: str, status: int) -> None:

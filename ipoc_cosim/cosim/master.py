@@ -28,7 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
-from .errors import CosimError, CosimInterrupted, SystemError_
+from ..errors import RunError
+from .errors import CosimError, CosimInterrupted, SystemSpecError
 from .fmu import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
 from .interrupts import sigint_watch
 from .recorder import CosimResult, PathLike, Recorder, write_csv, write_npz
@@ -48,32 +49,32 @@ ParameterOverrides = Mapping[str, Mapping[str, float | int | bool | str]]
 
 def _check_step(step: float | None) -> float:
     if step is None:
-        raise SystemError_("no communication step given (argument 'step' or the system file's \"step\")")
+        raise SystemSpecError("no communication step given (argument 'step' or the system file's \"step\")")
     if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
-        raise SystemError_(f"step must be a finite number > 0 s, got {step!r}")
+        raise SystemSpecError(f"step must be a finite number > 0 s, got {step!r}")
     return float(step)
 
 
 def _check_algorithm(algorithm: str) -> str:
     if algorithm not in ALGORITHMS:
-        raise SystemError_(f"unknown algorithm {algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
+        raise SystemSpecError(f"unknown algorithm {algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
     return algorithm
 
 
 def _check_time(value: Any, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SystemError_(f"{what} must be a finite number of seconds, got {value!r}")
+        raise SystemSpecError(f"{what} must be a finite number of seconds, got {value!r}")
     return float(value)
 
 
 def count_steps(start: float, stop: float, step: float) -> int:
     """Number of macro steps N with start + N*step == stop (relative tolerance 1e-9)."""
     if stop <= start:
-        raise SystemError_(f"stop_time ({stop:g} s) must be greater than start_time ({start:g} s)")
+        raise SystemSpecError(f"stop_time ({stop:g} s) must be greater than start_time ({start:g} s)")
     ratio = (stop - start) / step
     n = round(ratio)
     if n < 1 or abs(n - ratio) > _STEP_TOLERANCE * max(1.0, ratio):
-        raise SystemError_(
+        raise SystemSpecError(
             f"step {step:g} s does not divide the horizon [{start:g}, {stop:g}] s "
             f"({ratio:.6g} steps); choose a step giving a whole number of steps"
         )
@@ -82,7 +83,7 @@ def count_steps(start: float, stop: float, step: float) -> int:
 
 def _check_log_every(log_every: Any) -> int:
     if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
-        raise SystemError_(f"log_every must be an integer >= 1, got {log_every!r}")
+        raise SystemSpecError(f"log_every must be an integer >= 1, got {log_every!r}")
     return log_every
 
 
@@ -158,7 +159,7 @@ class _Layout:
         return start
 
 
-class _Stop(Exception):
+class _Stop(RunError):
     """Internal: a call in the loop returned a status worse than fmi2Warning."""
 
     def __init__(self, who: tuple[int, str], status: int, phase: str) -> None:
@@ -205,7 +206,7 @@ class Master:
     def __init__(self, system: System, *, step: float | None = None, start_time: float | None = None,
                  algorithm: str | None = None) -> None:
         if not isinstance(system, System):
-            raise SystemError_(f"expected a System, got {type(system).__name__}")
+            raise SystemSpecError(f"expected a System, got {type(system).__name__}")
         self.system = system
         self.step = _check_step(step if step is not None else system.step)
         start = start_time if start_time is not None else system.start_time
@@ -291,15 +292,15 @@ class Master:
             progress: tqdm bar on/off; None = only when stderr is a terminal.
 
         Raises:
-            SystemError_ (a ValueError) for invalid arguments; CosimError when an FMU
+            SystemSpecError (a ValueError) for invalid arguments; CosimError when an FMU
             fails or the run is interrupted (partial result in ``err.result``; the
             files are written with the rows logged so far).
         """
         if self._closed:
-            raise SystemError_("this Master is closed")
+            raise SystemSpecError("this Master is closed")
         stop = stop_time if stop_time is not None else self.system.stop_time
         if stop is None:
-            raise SystemError_("no stop_time given (argument or the system file's \"stop_time\")")
+            raise SystemSpecError("no stop_time given (argument or the system file's \"stop_time\")")
         stop = _check_time(stop, "stop_time")
         n_steps = count_steps(self.start_time, stop, self.step)
         every = _check_log_every(log_every)
@@ -375,13 +376,13 @@ class Master:
         for item in log_inputs:
             inst, dot, name = str(item).partition(".")
             if not dot or inst not in self.names:
-                raise SystemError_(f"log_inputs: {item!r} is not 'instance.input'; instances: {', '.join(self.names)}")
+                raise SystemSpecError(f"log_inputs: {item!r} is not 'instance.input'; instances: {', '.join(self.names)}")
             i = self._wiring.index(inst)
             var = self._wiring.variable(i, name, "input", f"log_inputs {item!r}")
             if var.kind == "S":
-                raise SystemError_(f"log_inputs: {item} is a String input and cannot be logged as a number")
+                raise SystemSpecError(f"log_inputs: {item} is a String input and cannot be logged as a number")
             if (i, name) in chosen:
-                raise SystemError_(f"log_inputs: {item} is listed twice")
+                raise SystemSpecError(f"log_inputs: {item} is listed twice")
             chosen.append((i, name))
         return chosen
 

@@ -14,7 +14,7 @@ import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from .errors import SystemError_
+from .errors import SystemSpecError
 from .fmu import ModelInterface
 
 
@@ -58,7 +58,7 @@ Node = tuple[str, int, str]  # ("out" | "in", instance index, variable name)
 
 
 def build_schedule(names: Sequence[str], interfaces: Sequence[ModelInterface], links: Sequence[Link]) -> Schedule:
-    """Classify feedthrough outputs and order the exchange; raise SystemError_ on an algebraic loop."""
+    """Classify feedthrough outputs and order the exchange; raise SystemSpecError on an algebraic loop."""
     connected = [set() for _ in interfaces]
     source: dict[tuple[int, str], Link] = {}
     for link in links:
@@ -110,7 +110,7 @@ def _kahn_batched(preds: dict[Node, set[Node]], kind_of: dict[tuple[int, str], s
         unblocking = [n for n in ready if n[0] == "in" and n in needed_inputs]
         chosen = reads or unblocking or [n for n in ready if n[0] == "in"]
         if not chosen:
-            raise SystemError_(_loop_message(pending, done, names))
+            raise SystemSpecError(_loop_message(pending, done, names))
         ops.extend(_batch(chosen, kind_of, order))
         for n in chosen:
             done.add(n)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import SystemError_
+from .errors import SystemSpecError
 from .recorder import atomic_write_text
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -34,7 +34,7 @@ _INSTANCE_KEYS = {"name", "fmu", "parameters"}
 
 def _check_instance_name(name: object) -> str:
     if not isinstance(name, str) or not _NAME.match(name):
-        raise SystemError_(
+        raise SystemSpecError(
             f"invalid instance name {name!r}: use letters, digits, '_' or '-', starting with a letter or '_'"
         )
     return name
@@ -62,16 +62,16 @@ class Instance:
         elif isinstance(fmu, (str, os.PathLike)):
             fmu = Path(fmu)
         elif not isinstance(fmu, bytes):
-            raise SystemError_(
+            raise SystemSpecError(
                 f"instance {self.name!r}: fmu must be a path or bytes, not {type(self.fmu).__name__}"
             )
         object.__setattr__(self, "fmu", fmu)
         params = dict(self.parameters or {})
         for key, value in params.items():
             if not isinstance(key, str):
-                raise SystemError_(f"instance {self.name!r}: parameter names must be strings, got {key!r}")
+                raise SystemSpecError(f"instance {self.name!r}: parameter names must be strings, got {key!r}")
             if not isinstance(value, (bool, int, float, str)):
-                raise SystemError_(
+                raise SystemSpecError(
                     f"instance {self.name!r}: parameter {key!r} must be a number, bool or string, "
                     f"not {type(value).__name__}"
                 )
@@ -96,7 +96,7 @@ class Connection:
     def parse(cls, text: str) -> Connection:
         """Parse ``"a.y -> b.u"`` (instance names end at the first '.')."""
         if not isinstance(text, str) or text.count("->") != 1:
-            raise SystemError_(f"invalid connection {text!r}: expected 'instance.output -> instance.input'")
+            raise SystemSpecError(f"invalid connection {text!r}: expected 'instance.output -> instance.input'")
         left, right = (part.strip() for part in text.split("->"))
         src_inst, src_var = _split_endpoint(left, text)
         dst_inst, dst_var = _split_endpoint(right, text)
@@ -119,9 +119,9 @@ class Connection:
 def _split_endpoint(endpoint: str, text: str) -> tuple[str, str]:
     instance, dot, variable = endpoint.partition(".")
     if not dot or not instance or not variable:
-        raise SystemError_(f"invalid connection {text!r}: endpoint {endpoint!r} is not 'instance.variable'")
+        raise SystemSpecError(f"invalid connection {text!r}: endpoint {endpoint!r} is not 'instance.variable'")
     if not _NAME.match(instance):
-        raise SystemError_(f"invalid connection {text!r}: {instance!r} is not a valid instance name")
+        raise SystemSpecError(f"invalid connection {text!r}: {instance!r} is not a valid instance name")
     return instance, variable
 
 
@@ -130,7 +130,7 @@ def _as_connection(item: Connection | str) -> Connection:
         return item
     if isinstance(item, str):
         return Connection.parse(item)
-    raise SystemError_(f"invalid connection {item!r}: expected a Connection or 'a.y -> b.u'")
+    raise SystemSpecError(f"invalid connection {item!r}: expected a Connection or 'a.y -> b.u'")
 
 
 @dataclass(frozen=True)
@@ -154,10 +154,10 @@ class System:
     def __post_init__(self) -> None:
         instances = tuple(self.instances)
         if not instances:
-            raise SystemError_("a system needs at least one instance")
+            raise SystemSpecError("a system needs at least one instance")
         for inst in instances:
             if not isinstance(inst, Instance):
-                raise SystemError_(f"instances must be Instance objects, got {type(inst).__name__}")
+                raise SystemSpecError(f"instances must be Instance objects, got {type(inst).__name__}")
         object.__setattr__(self, "instances", instances)
         object.__setattr__(self, "connections", tuple(_as_connection(c) for c in self.connections))
         self._check_names()
@@ -168,7 +168,7 @@ class System:
         seen: set[str] = set()
         for inst in self.instances:
             if inst.name in seen:
-                raise SystemError_(f"duplicate instance name {inst.name!r}")
+                raise SystemSpecError(f"duplicate instance name {inst.name!r}")
             seen.add(inst.name)
 
     def _check_connections(self) -> None:
@@ -177,11 +177,11 @@ class System:
         for conn in self.connections:
             for inst in (conn.source_instance, conn.target_instance):
                 if inst not in names:
-                    raise SystemError_(
+                    raise SystemSpecError(
                         f"connection '{conn}': unknown instance {inst!r}; instances: {', '.join(names)}"
                     )
             if conn.target in fed:
-                raise SystemError_(
+                raise SystemSpecError(
                     f"input {conn.target} is fed twice: by {fed[conn.target].source} and by {conn.source}"
                 )
             fed[conn.target] = conn
@@ -191,17 +191,17 @@ class System:
             value = getattr(self, key)
             if value is not None:
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise SystemError_(f"system {key} must be a number, got {value!r}")
+                    raise SystemSpecError(f"system {key} must be a number, got {value!r}")
                 object.__setattr__(self, key, float(value))
         if self.algorithm is not None and self.algorithm not in ALGORITHMS:
-            raise SystemError_(f"unknown algorithm {self.algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
+            raise SystemSpecError(f"unknown algorithm {self.algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
 
     def instance(self, name: str) -> Instance:
         """The instance called ``name``."""
         for inst in self.instances:
             if inst.name == name:
                 return inst
-        raise SystemError_(f"unknown instance {name!r}; instances: {', '.join(i.name for i in self.instances)}")
+        raise SystemSpecError(f"unknown instance {name!r}; instances: {', '.join(i.name for i in self.instances)}")
 
     # -- system files -----------------------------------------------------------
 
@@ -209,14 +209,14 @@ class System:
     def from_dict(cls, spec: Mapping[str, Any], base_dir: str | os.PathLike = ".") -> System:
         """Build a system from a decoded system file; relative FMU paths are taken from ``base_dir``."""
         if not isinstance(spec, Mapping):
-            raise SystemError_("a system file must contain a JSON object")
+            raise SystemSpecError("a system file must contain a JSON object")
         unknown = set(spec) - _SYSTEM_KEYS
         if unknown:
-            raise SystemError_(
+            raise SystemSpecError(
                 f"unknown system key(s) {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(_SYSTEM_KEYS))}"
             )
         if "instances" not in spec:
-            raise SystemError_("a system file needs an 'instances' list")
+            raise SystemSpecError("a system file needs an 'instances' list")
         base = Path(base_dir)
         instances = tuple(_instance_from_dict(item, base) for item in _as_list(spec["instances"], "instances"))
         connections = tuple(_as_list(spec.get("connections", []), "connections"))
@@ -247,11 +247,11 @@ class System:
         """Read a system file; FMU paths are relative to the file's folder."""
         path = Path(path)
         if not path.is_file():
-            raise SystemError_(f"system file {str(path)!r} does not exist")
+            raise SystemSpecError(f"system file {str(path)!r} does not exist")
         try:
             spec = json.loads(path.read_text(encoding="utf-8"))
         except json.JSONDecodeError as exc:
-            raise SystemError_(f"system file {str(path)!r} is not valid JSON: {exc}") from None
+            raise SystemSpecError(f"system file {str(path)!r} is not valid JSON: {exc}") from None
         return cls.from_dict(spec, base_dir=path.resolve().parent)
 
     def to_json(self, path: str | os.PathLike) -> Path:
@@ -263,36 +263,36 @@ class System:
 
 def _as_list(value: Any, key: str) -> list[Any]:
     if not isinstance(value, list):
-        raise SystemError_(f"system file: {key!r} must be a list")
+        raise SystemSpecError(f"system file: {key!r} must be a list")
     return value
 
 
 def _instance_from_dict(item: Any, base: Path) -> Instance:
     if not isinstance(item, Mapping):
-        raise SystemError_(f"system file: each instance must be an object, got {item!r}")
+        raise SystemSpecError(f"system file: each instance must be an object, got {item!r}")
     unknown = set(item) - _INSTANCE_KEYS
     if unknown:
-        raise SystemError_(
+        raise SystemSpecError(
             f"instance {item.get('name')!r}: unknown key(s) {', '.join(sorted(unknown))}; "
             f"allowed: {', '.join(sorted(_INSTANCE_KEYS))}"
         )
     if "name" not in item or "fmu" not in item:
-        raise SystemError_(f"system file: each instance needs 'name' and 'fmu', got {dict(item)!r}")
+        raise SystemSpecError(f"system file: each instance needs 'name' and 'fmu', got {dict(item)!r}")
     fmu = item["fmu"]
     if not isinstance(fmu, str):
-        raise SystemError_(f"instance {item['name']!r}: 'fmu' must be a path string")
+        raise SystemSpecError(f"instance {item['name']!r}: 'fmu' must be a path string")
     path = Path(fmu)
     if not path.is_absolute():
         path = (base / path).resolve()
     parameters = item.get("parameters", {})
     if not isinstance(parameters, Mapping):
-        raise SystemError_(f"instance {item['name']!r}: 'parameters' must be an object")
+        raise SystemSpecError(f"instance {item['name']!r}: 'parameters' must be an object")
     return Instance(name=item["name"], fmu=path, parameters=dict(parameters))
 
 
 def _instance_to_dict(inst: Instance, base: Path) -> dict[str, Any]:
     if isinstance(inst.fmu, bytes):
-        raise SystemError_(f"instance {inst.name!r}: an FMU given as bytes cannot be written to a system file")
+        raise SystemSpecError(f"instance {inst.name!r}: an FMU given as bytes cannot be written to a system file")
     absolute = Path(inst.fmu).resolve()
     try:
         fmu = os.path.relpath(absolute, base)
@@ -308,7 +308,7 @@ def iter_parameter_items(params: Mapping[str, Mapping[str, ParameterValue]] | No
     """Flatten ``{"inst": {"var": value}}`` into (instance, variable, value) triples."""
     for inst, values in (params or {}).items():
         if not isinstance(values, Mapping):
-            raise SystemError_(f"parameter overrides for {inst!r} must be a mapping of variable -> value")
+            raise SystemSpecError(f"parameter overrides for {inst!r} must be a mapping of variable -> value")
         for name, value in values.items():
             yield inst, name, value
 
@@ -321,6 +321,6 @@ def group_parameter_overrides(
     grouped: dict[str, dict[str, ParameterValue]] = {}
     for inst, var, value in iter_parameter_items(params):
         if inst not in names:
-            raise SystemError_(f"parameter overrides: unknown instance {inst!r}; instances: {', '.join(names)}")
+            raise SystemSpecError(f"parameter overrides: unknown instance {inst!r}; instances: {', '.join(names)}")
         grouped.setdefault(inst, {})[var] = value
     return grouped

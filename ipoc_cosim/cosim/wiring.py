@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .errors import SystemError_
+from .errors import SystemSpecError
 from .fmu import ModelInterface, Variable
 from .schedule import Link
 from .system import Connection
@@ -31,12 +31,12 @@ def _convert_value(var: Variable, value: Any, where: str) -> Any:
         return bool(value)
     if kind == "S" and isinstance(value, str):
         return value
-    raise SystemError_(f"{where} is {var.type_name}; cannot set it to {value!r}")
+    raise SystemSpecError(f"{where} is {var.type_name}; cannot set it to {value!r}")
 
 
 class Wiring:
     """Instances (names, interfaces) and their connections, resolved: every connection is output -> input of
-    one non-String type; :meth:`resolve_parameters` checks start values. Raises :class:`SystemError_`."""
+    one non-String type; :meth:`resolve_parameters` checks start values. Raises :class:`SystemSpecError`."""
 
     def __init__(self, names: Sequence[str], interfaces: Sequence[ModelInterface],
                  connections: Sequence[Connection]) -> None:
@@ -52,7 +52,7 @@ class Wiring:
 
     def index(self, name: str) -> int:
         if name not in self.names:
-            raise SystemError_(f"unknown instance {name!r}; instances: {', '.join(self.names)}")
+            raise SystemSpecError(f"unknown instance {name!r}; instances: {', '.join(self.names)}")
         return self.names.index(name)
 
     def _resolve(self, conn: Connection) -> Link:
@@ -60,9 +60,9 @@ class Wiring:
         out = self.variable(src, conn.source_variable, "output", f"connection '{conn}'")
         inp = self.variable(dst, conn.target_variable, "input", f"connection '{conn}'")
         if out.kind == "S" or inp.kind == "S":
-            raise SystemError_(f"connection '{conn}': String variables cannot be connected")
+            raise SystemSpecError(f"connection '{conn}': String variables cannot be connected")
         if out.kind != inp.kind:
-            raise SystemError_(
+            raise SystemSpecError(
                 f"connection '{conn}': type mismatch, {conn.source} is {out.type_name} but {conn.target} is {inp.type_name}"
             )
         return Link(src, out.name, dst, inp.name, out.kind)
@@ -73,11 +73,11 @@ class Wiring:
         full = f"{self.names[inst]}.{name}"
         var = iface.variables.get(name)
         if var is None:
-            raise SystemError_(f"{where}: {self.names[inst]} has no variable {name!r}; "
-                               f"{causality}s: {iface.describe(allowed)}")
+            raise SystemSpecError(f"{where}: {self.names[inst]} has no variable {name!r}; "
+                                  f"{causality}s: {iface.describe(allowed)}")
         if var.causality != causality:
-            raise SystemError_(f"{where}: {full} is {_article(var.causality)} {var.causality}, not an {causality}; "
-                               f"{causality}s: {iface.describe(allowed)}")
+            raise SystemSpecError(f"{where}: {full} is {_article(var.causality)} {var.causality}, not an {causality}; "
+                                  f"{causality}s: {iface.describe(allowed)}")
         return var
 
     def _settable(self, inst: int) -> list[str]:
@@ -100,7 +100,7 @@ class Wiring:
                     why = f"input {name!r} is connected and cannot be set"
                 else:
                     why = f"{name!r} is {_article(var.causality)} {var.causality} ({var.variability}) and cannot be set"
-                raise SystemError_(f"{self.names[inst]}: {why}; settable: {iface.describe(settable)}")
+                raise SystemSpecError(f"{self.names[inst]}: {why}; settable: {iface.describe(settable)}")
             var = iface.variables[name]
             resolved[name] = (var, _convert_value(var, value, where))
         return resolved

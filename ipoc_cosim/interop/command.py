@@ -9,7 +9,7 @@ import argparse
 from pathlib import Path
 
 from ..atomic import check_output_dir, check_output_file
-from ..cosim.errors import SystemError_
+from ..cosim.errors import SystemSpecError
 
 __all__ = ["add_parser", "cmd_export_ssp"]
 
@@ -30,7 +30,7 @@ def _overrides(items: list[str] | None) -> dict[str, dict[str, float | bool | st
         name, sep, value = item.partition("=")
         inst, dot, var = name.strip().partition(".")
         if not sep or not dot or not inst or not var:
-            raise SystemError_(f"--set expects instance.variable=value, got {item!r}")
+            raise SystemSpecError(f"--set expects instance.variable=value, got {item!r}")
         out.setdefault(inst, {})[var] = _value(value.strip())
     return out
 
@@ -41,13 +41,13 @@ def _system(files: list[str]):
     paths = [Path(f) for f in files]
     for p in paths:
         if not p.exists():
-            raise SystemError_(f"file not found: {p}")
+            raise SystemSpecError(f"file not found: {p}")
     if len(paths) == 1 and (paths[0].suffix.lower() in (".json", ".ssp", ".ssd") or paths[0].is_dir()):
         return load_system(paths[0])
     if len(paths) == 2 and all(p.suffix.lower() == ".fmu" for p in paths):
         return resolve_system((paths[0], paths[1]))
-    raise SystemError_("export-ssp takes a plant FMU and a controller FMU, or one system file "
-                       "(.json, .ssp or .ssd)")
+    raise SystemSpecError("export-ssp takes a plant FMU and a controller FMU, or one system file "
+                          "(.json, .ssp or .ssd)")
 
 
 def cmd_export_ssp(args: argparse.Namespace) -> int:

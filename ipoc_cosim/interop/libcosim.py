@@ -66,8 +66,9 @@ from typing import Any
 import numpy as np
 
 from ..cosim import CosimResult, System, count_steps
-from ..cosim.errors import SystemError_
+from ..cosim.errors import SystemSpecError
 from ..cosim.system import group_parameter_overrides
+from ..errors import RunError
 
 __all__ = ["LibcosimError", "available", "version", "run_system", "run_osp", "run_ssp"]
 
@@ -79,7 +80,7 @@ _LOG_LEVELS = {"trace": 0, "debug": 1, "info": 2, "warning": 3, "error": 4, "fat
 ParameterOverrides = Mapping[str, Mapping[str, float | int | bool | str]]
 
 
-class LibcosimError(RuntimeError):
+class LibcosimError(RunError):
     """libcosim could not load, connect or run the system (message from libcosim's last error)."""
 
 
@@ -201,22 +202,22 @@ class _Run:
 def _set_log_level(level: str) -> None:
     """libcosim's console log level (a global setting of the library)."""
     if level not in _LOG_LEVELS:
-        raise SystemError_(f"log_level must be one of {', '.join(_LOG_LEVELS)}, got {level!r}")
+        raise SystemSpecError(f"log_level must be one of {', '.join(_LOG_LEVELS)}, got {level!r}")
     _lib().cosim_log_set_output_level(_LOG_LEVELS[level])
 
 
 def _step_ns(step: float) -> int:
     if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
-        raise SystemError_(f"step must be a finite number > 0 s, got {step!r}")
+        raise SystemSpecError(f"step must be a finite number > 0 s, got {step!r}")
     ns = round(step * NS_PER_S)
     if ns < 1 or abs(ns - step * NS_PER_S) > 1e-3:
-        raise SystemError_(f"libcosim counts time in nanoseconds: step {step!r} s is not a whole number of ns")
+        raise SystemSpecError(f"libcosim counts time in nanoseconds: step {step!r} s is not a whole number of ns")
     return ns
 
 
 def _time_ns(t: float, what: str) -> int:
     if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
-        raise SystemError_(f"{what} must be a finite number of seconds, got {t!r}")
+        raise SystemSpecError(f"{what} must be a finite number of seconds, got {t!r}")
     return round(t * NS_PER_S)
 
 
@@ -235,11 +236,11 @@ def _columns(run: _Run, names: Sequence[str], log_inputs: Sequence[str]) -> list
     for item in log_inputs:
         inst, dot, var_name = str(item).partition(".")
         if not dot or inst not in variables:
-            raise SystemError_(f"log_inputs: {item!r} is not 'instance.input'; instances: {', '.join(names)}")
+            raise SystemSpecError(f"log_inputs: {item!r} is not 'instance.input'; instances: {', '.join(names)}")
         idx, vars_ = variables[inst]
         var = vars_.get(var_name)
         if var is None or var.causality != _INPUT or var.type not in (_REAL, _INTEGER, _BOOLEAN):
-            raise SystemError_(f"log_inputs: {item} is not a Real, Integer or Boolean input")
+            raise SystemSpecError(f"log_inputs: {item} is not a Real, Integer or Boolean input")
         cols.append((str(item), idx, var))
     return cols
 
@@ -375,9 +376,9 @@ def _set_initial(run: _Run, name: str, idx: int, variables: Mapping[str, _Var], 
     var = variables.get(var_name)
     where = f"parameter {name}.{var_name}"
     if var is None:
-        raise SystemError_(f"{where}: {name} has no variable {var_name!r}")
+        raise SystemSpecError(f"{where}: {name} has no variable {var_name!r}")
     if var.causality not in (_PARAMETER, _INPUT) or var.variability == _CONSTANT or (name, var_name) in connected:
-        raise SystemError_(f"{where}: the variable cannot be set (not a parameter or an unconnected input)")
+        raise SystemSpecError(f"{where}: the variable cannot be set (not a parameter or an unconnected input)")
     ex = run.execution
     if var.type == _REAL and isinstance(value, (int, float)) and not isinstance(value, bool):
         ok = ex.real_initial_value(idx, var.vr, float(value))
@@ -389,7 +390,7 @@ def _set_initial(run: _Run, name: str, idx: int, variables: Mapping[str, _Var], 
     elif var.type == _STRING and isinstance(value, str):
         ok = ex.string_initial_value(idx, var.vr, value)
     else:
-        raise SystemError_(f"{where}: cannot set it to {value!r}")
+        raise SystemSpecError(f"{where}: cannot set it to {value!r}")
     if not ok:
         raise LibcosimError(f"libcosim refused {where} = {value!r}: {_last_error()}")
 
@@ -410,7 +411,7 @@ def run_system(system: System, stop_time: float | None = None, *, step: float | 
     [t_k, t_{k+1}]). log_level: libcosim's console log level ("warning" by default). isolate: run libcosim in
     a child process (default; see the module docstring), else in this one. Returns a CosimResult with
     algorithm "jacobi" (wall_time: the stepping alone); raises :class:`LibcosimError` if libcosim fails and
-    SystemError_ (a ValueError) for bad arguments.
+    SystemSpecError (a ValueError) for bad arguments.
     """
     kwargs = dict(system=system, stop_time=stop_time, step=step, start_time=start_time, parameters=parameters,
                   log_inputs=list(log_inputs) if not isinstance(log_inputs, str) else [log_inputs],
@@ -423,14 +424,14 @@ def _run_system(system: System, stop_time: float | None, step: float | None, sta
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     if not isinstance(system, System):
-        raise SystemError_(f"expected a System, got {type(system).__name__}")
+        raise SystemSpecError(f"expected a System, got {type(system).__name__}")
     _set_log_level(log_level)
     step = step if step is not None else system.step
     if step is None:
-        raise SystemError_("no communication step given (argument 'step' or the system's step)")
+        raise SystemSpecError("no communication step given (argument 'step' or the system's step)")
     stop = stop_time if stop_time is not None else system.stop_time
     if stop is None:
-        raise SystemError_("no stop_time given (argument or the system's stop_time)")
+        raise SystemSpecError("no stop_time given (argument or the system's stop_time)")
     start = start_time if start_time is not None else (system.start_time or 0.0)
     step_ns, start_ns = _step_ns(step), _time_ns(start, "start_time")
     n_steps = count_steps(float(start), float(stop), float(step))
@@ -448,7 +449,7 @@ def _run_system(system: System, stop_time: float | None, step: float | None, sta
                 else:
                     path = Path(inst.fmu).resolve()
                     if not path.is_file():
-                        raise SystemError_(f"instance {inst.name!r}: FMU file {str(path)!r} does not exist")
+                        raise SystemSpecError(f"instance {inst.name!r}: FMU file {str(path)!r} does not exist")
                 slave = CosimLocalSlave(str(path), inst.name)
                 run.keep.append(slave)
                 if not slave.ptr():
@@ -463,11 +464,11 @@ def _run_system(system: System, stop_time: float | None, step: float | None, sta
                 out = variables[c.source_instance].get(c.source_variable)
                 inp = variables[c.target_instance].get(c.target_variable)
                 if out is None or out.causality != _OUTPUT:
-                    raise SystemError_(f"connection '{c}': {c.source} is not an output")
+                    raise SystemSpecError(f"connection '{c}': {c.source} is not an output")
                 if inp is None or inp.causality != _INPUT:
-                    raise SystemError_(f"connection '{c}': {c.target} is not an input")
+                    raise SystemSpecError(f"connection '{c}': {c.target} is not an input")
                 if out.type != inp.type:
-                    raise SystemError_(f"connection '{c}': type mismatch")
+                    raise SystemSpecError(f"connection '{c}': type mismatch")
                 connect = getattr(run.execution, _CONNECT[out.type])
                 if connect(indices[c.source_instance], out.vr, indices[c.target_instance], inp.vr) != 0:
                     raise LibcosimError(f"libcosim could not connect {c}: {_last_error()}")
@@ -503,7 +504,7 @@ def _run_osp(path: str, stop_time: float | None, log_inputs: Sequence[str], log_
     if path.is_dir():
         path = path / "OspSystemStructure.xml"
     if not path.is_file():
-        raise SystemError_(f"OSP configuration {str(path)!r} does not exist")
+        raise SystemSpecError(f"OSP configuration {str(path)!r} does not exist")
     ns = {"o": "http://opensimulationplatform.com/MSMI/OSPSystemStructure"}
     root = etree.parse(str(path)).getroot()
     names = [s.get("name") for s in root.findall("o:Simulators/o:Simulator", ns)]
@@ -516,7 +517,7 @@ def _run_osp(path: str, stop_time: float | None, log_inputs: Sequence[str], log_
     start = number("StartTime", 0.0)
     stop = stop_time if stop_time is not None else number("EndTime", None)
     if stop is None:
-        raise SystemError_(f"{path}: no EndTime in the file and no stop_time given")
+        raise SystemSpecError(f"{path}: no EndTime in the file and no stop_time given")
     return _run_loaded(_lib().cosim_osp_config_execution_create(str(path.resolve()).encode(), False, 0),
                        str(path), names, step, start, stop, log_inputs)
 
@@ -545,10 +546,10 @@ def _run_ssp(path: str, stop_time: float | None, step: float | None, log_inputs:
     names = [inst.name for inst in system.instances]
     file_step = step if step is not None else system.step
     if file_step is None:
-        raise SystemError_(f"{path}: no step in the SSP's annotations and no step given")
+        raise SystemSpecError(f"{path}: no step in the SSP's annotations and no step given")
     stop = stop_time if stop_time is not None else system.stop_time
     if stop is None:
-        raise SystemError_(f"{path}: no stopTime in the DefaultExperiment and no stop_time given")
+        raise SystemSpecError(f"{path}: no stopTime in the DefaultExperiment and no stop_time given")
     target = str(path.resolve()).encode()
     lib = _lib()
     ptr = (lib.cosim_ssp_execution_create(target, False, 0) if step is None

@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..cosim.errors import SystemError_
+from ..cosim.errors import SystemSpecError
 from ..cosim.system import System
 from .osp import OSP_FILE, export_osp, osp_schema, validate_osp
 from .read import read_ssp
@@ -33,7 +33,7 @@ def load_system(path: str | os.PathLike[str]) -> System:
     archive, an ``.ssd`` file or a folder holding ``SystemStructure.ssd`` (:func:`read_ssp`: instances,
     connections, parameter bindings, DefaultExperiment, step/algorithm annotation).
 
-    Raises :class:`~ipoc_cosim.cosim.errors.SystemError_` (an input error) for a missing file, an unknown
+    Raises :class:`~ipoc_cosim.cosim.errors.SystemSpecError` (an input error) for a missing file, an unknown
     kind or unreadable content.
     """
     path = Path(path)
@@ -43,6 +43,6 @@ def load_system(path: str | os.PathLike[str]) -> System:
     if suffix in (".ssp", ".ssd") or path.is_dir():
         return read_ssp(path)
     if not path.exists():
-        raise SystemError_(f"system file {str(path)!r} does not exist")
-    raise SystemError_(f"system file {str(path)!r}: unknown kind {suffix or '(no suffix)'!r}; "
-                       f"use .json, .ssp or .ssd")
+        raise SystemSpecError(f"system file {str(path)!r} does not exist")
+    raise SystemSpecError(f"system file {str(path)!r}: unknown kind {suffix or '(no suffix)'!r}; "
+                          f"use .json, .ssp or .ssd")

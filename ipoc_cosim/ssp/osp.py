@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import atomic_write
-from ..cosim.errors import SystemError_
+from ..cosim.errors import SystemSpecError
 from .schema import validate_xml
 from .write import ParameterOverrides, check_experiment, export_members, resolve_system, type_tag, xml_value
 
@@ -89,7 +89,7 @@ def export_osp(system_or_fmus: Any, directory: "str | os.PathLike[str]", *, step
     xml = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
     problems = validate_osp(xml)
     if problems:
-        raise SystemError_(f"the exported {OSP_FILE} would not be valid: " + "; ".join(problems[:5]))
+        raise SystemSpecError(f"the exported {OSP_FILE} would not be valid: " + "; ".join(problems[:5]))
     folder = Path(directory)
     for m in members:
         target = folder / m.file_name

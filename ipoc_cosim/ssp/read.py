@@ -32,7 +32,7 @@ from typing import Any
 from urllib.parse import unquote, urlparse
 
 from ..atomic import atomic_write
-from ..cosim.errors import SystemError_
+from ..cosim.errors import SystemSpecError
 from ..cosim.system import ALGORITHMS, Connection, Instance, ParameterValue, System
 from .schema import (FMU_MIME, MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE,
                      PARAMETER_SET_MIME, SSD_NAME, validate_ssd, validate_ssv)
@@ -64,27 +64,27 @@ def _open_package(path: Path, ssd_name: str) -> tuple[_Package, str]:
         folder, ssd = path.parent, path.name
     elif path.is_file():
         if not zipfile.is_zipfile(path):
-            raise SystemError_(f"{str(path)!r} is not an SSP archive (not a zip file)")
+            raise SystemSpecError(f"{str(path)!r} is not an SSP archive (not a zip file)")
         data = path.read_bytes()
         with zipfile.ZipFile(io.BytesIO(data)) as zf:
             names = set(zf.namelist())
         if ssd_name not in names:
-            raise SystemError_(f"SSP archive {str(path)!r} has no {ssd_name}")
+            raise SystemSpecError(f"SSP archive {str(path)!r} has no {ssd_name}")
 
         def read_zip(rel: str) -> bytes:
             if rel not in names:
-                raise SystemError_(f"SSP archive {str(path)!r} has no file {rel!r}")
+                raise SystemSpecError(f"SSP archive {str(path)!r} has no file {rel!r}")
             with zipfile.ZipFile(io.BytesIO(data)) as zf:
                 return zf.read(rel)
 
         return _Package(str(path), read_zip, None), ssd_name
     else:
-        raise SystemError_(f"system file {str(path)!r} does not exist")
+        raise SystemSpecError(f"system file {str(path)!r} does not exist")
 
     def read_file(rel: str) -> bytes:
         target = folder / rel
         if not target.is_file():
-            raise SystemError_(f"{str(folder)!r}: file {rel!r} not found")
+            raise SystemSpecError(f"{str(folder)!r}: file {rel!r} not found")
         return target.read_bytes()
 
     return _Package(str(folder), read_file, lambda rel: (folder / rel).resolve()), ssd
@@ -96,7 +96,7 @@ def _relative(uri: str, base: str, where: str) -> tuple[str | None, Path | None]
     if parsed.scheme == "file":
         return None, Path(unquote(parsed.path))
     if parsed.scheme or parsed.netloc:
-        raise SystemError_(f"{where}: unsupported URI {uri!r} (use a relative path or a file: URI)")
+        raise SystemSpecError(f"{where}: unsupported URI {uri!r} (use a relative path or a file: URI)")
     rel = PurePosixPath(unquote(parsed.path))
     if rel.is_absolute():
         return None, Path(rel)
@@ -105,7 +105,7 @@ def _relative(uri: str, base: str, where: str) -> tuple[str | None, Path | None]
     for part in joined.parts:
         if part == "..":
             if not parts:
-                raise SystemError_(f"{where}: URI {uri!r} leaves the package")
+                raise SystemSpecError(f"{where}: URI {uri!r} leaves the package")
             parts.pop()
         elif part != ".":
             parts.append(part)
@@ -133,11 +133,11 @@ def _parse(xml: bytes, what: str, validate: Callable[[bytes, str], list[str]] | 
         problems = validate(xml, what)
         if problems:
             more = f" (+{len(problems) - 3} more)" if len(problems) > 3 else ""
-            raise SystemError_(f"{what} is not valid SSP 1.0: " + "; ".join(problems[:3]) + more)
+            raise SystemSpecError(f"{what} is not valid SSP 1.0: " + "; ".join(problems[:3]) + more)
     try:
         return etree.fromstring(xml)
     except etree.XMLSyntaxError as exc:
-        raise SystemError_(f"{what} is not well-formed XML: {exc}") from None
+        raise SystemSpecError(f"{what} is not well-formed XML: {exc}") from None
 
 
 def _float(text: str | None, what: str) -> float | None:
@@ -146,13 +146,13 @@ def _float(text: str | None, what: str) -> float | None:
     try:
         return float(text)
     except ValueError:
-        raise SystemError_(f"{what} must be a number, got {text!r}") from None
+        raise SystemSpecError(f"{what} must be a number, got {text!r}") from None
 
 
 def _parameter_set(root: Any, what: str) -> dict[str, ParameterValue]:
     """An ssv:ParameterSet element -> {name: value}."""
     if root.tag != _q("ssv", "ParameterSet"):
-        raise SystemError_(f"{what}: expected an ssv:ParameterSet, got {root.tag}")
+        raise SystemSpecError(f"{what}: expected an ssv:ParameterSet, got {root.tag}")
     values: dict[str, ParameterValue] = {}
     params = root.find(_q("ssv", "Parameters"))
     for p in params if params is not None else ():
@@ -161,7 +161,7 @@ def _parameter_set(root: Any, what: str) -> dict[str, ParameterValue]:
         name = p.get("name")
         typed = next((c for c in p if c.tag.startswith("{" + NS["ssv"] + "}")), None)
         if typed is None:
-            raise SystemError_(f"{what}: parameter {name!r} has no value element")
+            raise SystemSpecError(f"{what}: parameter {name!r} has no value element")
         kind, text = typed.tag.split("}")[1], typed.get("value")
         if kind == "Real":
             values[name] = float(text)
@@ -172,7 +172,7 @@ def _parameter_set(root: Any, what: str) -> dict[str, ParameterValue]:
         elif kind == "String":
             values[name] = text
         else:
-            raise SystemError_(f"{what}: parameter {name!r} has unsupported type {kind}")
+            raise SystemSpecError(f"{what}: parameter {name!r} has unsupported type {kind}")
     return values
 
 
@@ -184,12 +184,12 @@ def _bindings(component: Any, package: _Package, ssd_path: str, label: str,
         if binding.tag != _q("ssd", "ParameterBinding"):
             continue
         if (binding.get("type") or PARAMETER_SET_MIME) != PARAMETER_SET_MIME:
-            raise SystemError_(f"{label}: parameter binding of type {binding.get('type')!r} is not supported")
+            raise SystemSpecError(f"{label}: parameter binding of type {binding.get('type')!r} is not supported")
         if (binding.get("sourceBase") or "SSD") != "SSD":
-            raise SystemError_(f"{label}: parameter binding with sourceBase={binding.get('sourceBase')!r} "
-                               f"is not supported")
+            raise SystemSpecError(f"{label}: parameter binding with sourceBase={binding.get('sourceBase')!r} "
+                                  f"is not supported")
         if binding.find(_q("ssd", "ParameterMapping")) is not None:
-            raise SystemError_(f"{label}: parameter mappings (ssd:ParameterMapping) are not supported")
+            raise SystemSpecError(f"{label}: parameter mappings (ssd:ParameterMapping) are not supported")
         prefix = binding.get("prefix") or ""
         source = binding.get("source")
         if source:
@@ -218,12 +218,12 @@ def _master_settings(root: Any) -> tuple[float | None, str | None]:
         if kind == MASTER_ANNOTATION:
             master = ann.find(f"{{{MASTER_NAMESPACE}}}Master")
             if master is None:
-                raise SystemError_(f"annotation {MASTER_ANNOTATION!r} has no ipoc:Master element")
+                raise SystemSpecError(f"annotation {MASTER_ANNOTATION!r} has no ipoc:Master element")
             step = _float(master.get("stepSize"), f"{MASTER_ANNOTATION} stepSize")
             algorithm = master.get("algorithm")
             if algorithm is not None and algorithm not in ALGORITHMS:
-                raise SystemError_(f"annotation {MASTER_ANNOTATION!r}: unknown algorithm {algorithm!r}; "
-                                   f"allowed: {', '.join(ALGORITHMS)}")
+                raise SystemSpecError(f"annotation {MASTER_ANNOTATION!r}: unknown algorithm {algorithm!r}; "
+                                      f"allowed: {', '.join(ALGORITHMS)}")
         elif kind == OSP_ANNOTATION:
             fixed = ann.find(f"{{{OSP_NAMESPACE}}}Algorithm/{{{OSP_NAMESPACE}}}FixedStepAlgorithm")
             if fixed is not None:
@@ -241,7 +241,7 @@ def read_ssp(path: "str | os.PathLike[str]", *, ssd_name: str = SSD_NAME, extrac
     the connections, and step [s] / stop_time [s] / start_time [s] / algorithm from the DefaultExperiment
     and its annotations. FMUs inside an archive are extracted under ``extract_dir`` (default: a cache
     folder in the temp dir, or ``$IPOC_COSIM_SSP_CACHE``). ``validate`` checks the SSD/SSV files against
-    the SSP 1.0 schemas first. Raises :class:`SystemError_` (a ValueError) on unreadable or unsupported
+    the SSP 1.0 schemas first. Raises :class:`SystemSpecError` (a ValueError) on unreadable or unsupported
     content.
     """
     path = Path(path)
@@ -249,26 +249,26 @@ def read_ssp(path: "str | os.PathLike[str]", *, ssd_name: str = SSD_NAME, extrac
     label = f"{path.name}:{ssd_path}" if package.local is None else str(path)
     root = _parse(package.read(ssd_path), label, validate_ssd if validate else None)
     if root.tag != _q("ssd", "SystemStructureDescription"):
-        raise SystemError_(f"{label}: the root element is not ssd:SystemStructureDescription")
+        raise SystemSpecError(f"{label}: the root element is not ssd:SystemStructureDescription")
     system_el = root.find(_q("ssd", "System"))
     elements = system_el.find(_q("ssd", "Elements"))
     if elements is None or not len(elements):
-        raise SystemError_(f"{label}: the system has no elements")
+        raise SystemSpecError(f"{label}: the system has no elements")
 
     instances: list[Instance] = []
     connectors: dict[str, set[str]] = {}
     cache = Path(extract_dir) if extract_dir is not None else None
     for element in elements:
         if element.tag == _q("ssd", "System"):
-            raise SystemError_(f"{label}: nested systems are not supported")
+            raise SystemSpecError(f"{label}: nested systems are not supported")
         if element.tag != _q("ssd", "Component"):
-            raise SystemError_(f"{label}: unsupported element {element.tag.split('}')[-1]}")
+            raise SystemSpecError(f"{label}: unsupported element {element.tag.split('}')[-1]}")
         name = element.get("name")
         where = f"{label}: component {name!r}"
         if (element.get("type") or FMU_MIME) != FMU_MIME:
-            raise SystemError_(f"{where}: type {element.get('type')!r} is not an FMU")
+            raise SystemSpecError(f"{where}: type {element.get('type')!r} is not an FMU")
         if element.get("implementation", "any") == "ModelExchange":
-            raise SystemError_(f"{where}: implementation ModelExchange is not supported (co-simulation only)")
+            raise SystemSpecError(f"{where}: implementation ModelExchange is not supported (co-simulation only)")
         rel, absolute = _relative(element.get("source"), ssd_path, where)
         if absolute is not None:
             fmu: Path = absolute
@@ -290,18 +290,18 @@ def read_ssp(path: "str | os.PathLike[str]", *, ssd_name: str = SSD_NAME, extrac
         start, end = c.get("startElement"), c.get("endElement")
         text = f"{start}.{c.get('startConnector')} -> {end}.{c.get('endConnector')}"
         if start is None or end is None:
-            raise SystemError_(f"{label}: connection {text!r}: connections to the system's own connectors "
-                               f"are not supported")
+            raise SystemSpecError(f"{label}: connection {text!r}: connections to the system's own connectors "
+                                  f"are not supported")
         if any(t.tag in (_q("ssc", "LinearTransformation"), _q("ssc", "BooleanMappingTransformation"),
                          _q("ssc", "IntegerMappingTransformation"), _q("ssc", "EnumerationMappingTransformation"))
                for t in c):
-            raise SystemError_(f"{label}: connection {text!r}: transformations are not supported")
+            raise SystemSpecError(f"{label}: connection {text!r}: transformations are not supported")
         for inst, conn in ((start, c.get("startConnector")), (end, c.get("endConnector"))):
             if inst not in connectors:
-                raise SystemError_(f"{label}: connection {text!r}: no component named {inst!r}")
+                raise SystemSpecError(f"{label}: connection {text!r}: no component named {inst!r}")
             if conn not in connectors[inst]:
-                raise SystemError_(f"{label}: connection {text!r}: component {inst!r} declares no connector "
-                                   f"{conn!r}")
+                raise SystemSpecError(f"{label}: connection {text!r}: component {inst!r} declares no connector "
+                                      f"{conn!r}")
         connections.append(Connection(start, c.get("startConnector"), end, c.get("endConnector")))
 
     step, algorithm = _master_settings(root)

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import atomic_write
-from ..cosim.errors import SystemError_
+from ..cosim.errors import SystemSpecError
 from ..cosim.fmu import ModelInterface
 from ..cosim.system import ALGORITHMS, Instance, ParameterValue, System, group_parameter_overrides
 from ..cosim.wiring import Wiring
@@ -69,8 +69,8 @@ def resolve_system(system_or_fmus: Any) -> System:
         from ..closed_loop import closed_loop_system
 
         return closed_loop_system(system_or_fmus[0], system_or_fmus[1])
-    raise SystemError_("export needs a System or a (plant FMU, controller FMU) pair, got "
-                       f"{type(system_or_fmus).__name__}")
+    raise SystemSpecError("export needs a System or a (plant FMU, controller FMU) pair, got "
+                          f"{type(system_or_fmus).__name__}")
 
 
 def _fmu_bytes(inst: Instance) -> bytes:
@@ -78,7 +78,7 @@ def _fmu_bytes(inst: Instance) -> bytes:
         return inst.fmu
     path = Path(inst.fmu)
     if not path.is_file():
-        raise SystemError_(f"instance {inst.name!r}: FMU file {str(path)!r} does not exist")
+        raise SystemSpecError(f"instance {inst.name!r}: FMU file {str(path)!r} does not exist")
     return path.read_bytes()
 
 
@@ -94,9 +94,9 @@ def export_members(system: System, parameters: ParameterOverrides | None) -> lis
         try:
             md = read_model_description(io.BytesIO(data), validate=False)
         except Exception as exc:  # not an FMU, broken XML
-            raise SystemError_(f"instance {inst.name!r}: cannot read the FMU's modelDescription: {exc}") from None
+            raise SystemSpecError(f"instance {inst.name!r}: cannot read the FMU's modelDescription: {exc}") from None
         if md.coSimulation is None:
-            raise SystemError_(f"instance {inst.name!r}: the FMU has no co-simulation interface")
+            raise SystemSpecError(f"instance {inst.name!r}: the FMU has no co-simulation interface")
         stem = Path(inst.fmu).stem if not isinstance(inst.fmu, bytes) else md.coSimulation.modelIdentifier
         file_name = _SAFE.sub("_", stem) + ".fmu"
         if file_name in used and used[file_name] != data:
@@ -120,14 +120,14 @@ def check_experiment(step: Any, stop_time: Any, start_time: Any, algorithm: Any)
 
     def number(v: Any, what: str) -> float:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise SystemError_(f"{what} must be a finite number of seconds, got {v!r}")
+            raise SystemSpecError(f"{what} must be a finite number of seconds, got {v!r}")
         return float(v)
 
     if step is None:
-        raise SystemError_("export needs a communication step (argument 'step' or the system's step)")
+        raise SystemSpecError("export needs a communication step (argument 'step' or the system's step)")
     step = number(step, "step")
     if step <= 0:
-        raise SystemError_(f"step must be > 0 s, got {step!r}")
+        raise SystemSpecError(f"step must be > 0 s, got {step!r}")
     start = number(0.0 if start_time is None else start_time, "start_time")
     stop = None if stop_time is None else number(stop_time, "stop_time")
     if stop is not None:
@@ -135,7 +135,7 @@ def check_experiment(step: Any, stop_time: Any, start_time: Any, algorithm: Any)
 
         count_steps(start, stop, step)  # refuses a step that does not divide the horizon
     if algorithm not in ALGORITHMS:
-        raise SystemError_(f"unknown algorithm {algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
+        raise SystemSpecError(f"unknown algorithm {algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
     return step, stop, start, algorithm
 
 
@@ -262,7 +262,7 @@ def export_ssp(system_or_fmus: Any, path: "str | os.PathLike[str]", *, step: flo
     ``{"instance": {"variable": value}}`` start values over the instances' own. name: the SSD/system name
     (default: the file stem). The archive is written atomically, after the connections and start values pass
     the master's checks against the FMUs and its SSD and SSV documents pass the SSP schemas (else a one-line
-    :class:`SystemError_` naming the offender, and nothing is written).
+    :class:`SystemSpecError` naming the offender, and nothing is written).
     """
     system = resolve_system(system_or_fmus)
     step_, stop, start, alg = check_experiment(
@@ -280,7 +280,7 @@ def export_ssp(system_or_fmus: Any, path: "str | os.PathLike[str]", *, step: flo
             problems += validate_ssv(ssv, f"resources/{_ssv_name(m)}")
             files[f"resources/{_ssv_name(m)}"] = ssv
     if problems:
-        raise SystemError_("the exported SSP would not be valid SSP 1.0: " + "; ".join(problems[:5]))
+        raise SystemSpecError("the exported SSP would not be valid SSP 1.0: " + "; ".join(problems[:5]))
 
     def write(handle: Any) -> None:
         with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED) as zf:

@@ -1,0 +1,86 @@
+"""One error family: every exception class the package defines is an InputError (a ValueError), a RunError (a
+RuntimeError) or a KeyboardInterrupt (Ctrl-C)."""
+from __future__ import annotations
+
+import importlib
+import inspect
+import pkgutil
+
+import pytest
+
+import ipoc_cosim
+from ipoc_cosim.errors import InputError, RunError
+
+# Classes in files owned by another branch at the time of writing (fmu-core: fmu_build.py); the lead re-bases
+# them after the merge and empties this set.
+NOT_YET_REBASED = {"ipoc_cosim.fmu_build.FmuBuildError"}
+
+
+def _package_modules() -> list[str]:
+    names = [ipoc_cosim.__name__]
+    names += [m.name for m in pkgutil.walk_packages(ipoc_cosim.__path__, prefix=ipoc_cosim.__name__ + ".")]
+    return sorted(names)
+
+
+def _exception_classes() -> dict[str, type[BaseException]]:
+    """{module.qualname: class} for every exception class defined (not just imported) by a package module,
+    nested classes included."""
+    found: dict[str, type[BaseException]] = {}
+
+    def collect(owner: object, module: str) -> None:
+        for _, obj in inspect.getmembers(owner, inspect.isclass):
+            if obj.__module__ != module or f"{module}.{obj.__qualname__}" in found:
+                continue
+            if issubclass(obj, BaseException):
+                found[f"{module}.{obj.__qualname__}"] = obj
+            collect(obj, module)
+
+    for name in _package_modules():
+        collect(importlib.import_module(name), name)
+    return found
+
+
+def test_the_roots():
+    assert issubclass(InputError, ValueError) and not issubclass(InputError, RuntimeError)
+    assert issubclass(RunError, RuntimeError) and not issubclass(RunError, ValueError)
+
+
+def test_the_walk_finds_the_known_classes():
+    found = _exception_classes()
+    # a walk that found nothing would pass the next test vacuously
+    assert {"ipoc_cosim.errors.InputError", "ipoc_cosim.errors.RunError", "ipoc_cosim.cosim.errors.SystemSpecError",
+            "ipoc_cosim.cosim.errors.CosimError", "ipoc_cosim.cosim.errors.CosimInterrupted",
+            "ipoc_cosim.lmi.DesignError", "ipoc_cosim.cli.UsageError"} <= set(found)
+
+
+def test_every_project_exception_is_an_input_error_a_run_error_or_an_interrupt():
+    stray = sorted(name for name, cls in _exception_classes().items()
+                   if not issubclass(cls, (InputError, RunError, KeyboardInterrupt)) and name not in NOT_YET_REBASED)
+    assert stray == [], f"re-base these on ipoc_cosim.errors.InputError or RunError: {stray}"
+
+
+def test_the_not_yet_rebased_list_names_only_existing_strays():
+    found = _exception_classes()
+    for name in NOT_YET_REBASED:
+        if name in found:  # still defined there: it must still need the exemption
+            rebased = issubclass(found[name], (InputError, RunError, KeyboardInterrupt))
+            assert not rebased, f"{name} is re-based now: drop it from NOT_YET_REBASED"
+
+
+@pytest.mark.parametrize("name, root", [
+    ("ipoc_cosim.cosim.errors.SystemSpecError", InputError),
+    ("ipoc_cosim.cli.UsageError", InputError),
+    ("ipoc_cosim.cosim.errors.CosimError", RunError),
+    ("ipoc_cosim.cosim.errors.CosimInterrupted", KeyboardInterrupt),
+    ("ipoc_cosim.interop.libcosim.LibcosimError", RunError),
+    ("ipoc_cosim.lmi.DesignError", RunError),  # an infeasible or uncertified LMI: valid input, failed solve
+])
+def test_each_named_exception_has_its_root(name, root):
+    module, _, cls = name.rpartition(".")
+    assert issubclass(getattr(importlib.import_module(module), cls), root)
+
+
+def test_cosim_interrupted_is_still_a_keyboard_interrupt_and_a_cosim_error():
+    from ipoc_cosim.cosim.errors import CosimError, CosimInterrupted
+
+    assert issubclass(CosimInterrupted, KeyboardInterrupt) and issubclass(CosimInterrupted, CosimError)
