@@ -1,0 +1,63 @@
+"""The public API in ``ipoc_cosim/__init__.py``: every name resolves, and importing the package is cheap."""
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import ipoc_cosim
+
+ROOT = Path(__file__).resolve().parents[1]
+HEAVY = ("cvxpy", "fmpy", "dask", "distributed", "matplotlib", "scipy", "lxml", "pythonfmu")
+
+
+def _fresh(code: str) -> str:
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc.stdout
+
+
+def test_every_public_name_resolves_to_what_its_module_defines():
+    import ipoc_cosim.lmi
+    import ipoc_cosim.lqr
+
+    assert len(ipoc_cosim.__all__) == len(set(ipoc_cosim.__all__))
+    for name in ipoc_cosim.__all__:
+        assert getattr(ipoc_cosim, name) is not None, name
+    assert ipoc_cosim.theorem2 is ipoc_cosim.lmi.theorem2
+    assert ipoc_cosim.lqr is sys.modules["ipoc_cosim.lqr"].lqr      # the function, not the module
+    assert issubclass(ipoc_cosim.InputError, ValueError) and issubclass(ipoc_cosim.RunError, RuntimeError)
+    assert set(ipoc_cosim.__all__) <= set(dir(ipoc_cosim))
+
+
+def test_an_unknown_name_is_an_attribute_error():
+    try:
+        ipoc_cosim.no_such_name  # noqa: B018
+    except AttributeError as exc:
+        assert "no_such_name" in str(exc)
+    else:
+        raise AssertionError("expected AttributeError")
+
+
+def test_version_is_the_installed_distributions():
+    assert ipoc_cosim.__version__ == importlib.metadata.version("ipoc-cosim")
+
+
+def test_import_is_cheap():
+    loaded = json.loads(_fresh(f"import json, sys, ipoc_cosim; "
+                               f"print(json.dumps([m for m in {HEAVY!r} if m in sys.modules]))"))
+    assert loaded == []
+
+
+def test_using_a_name_imports_only_what_it_needs():
+    loaded = json.loads(_fresh(f"import json, sys, ipoc_cosim; ipoc_cosim.Params; ipoc_cosim.InputError; "
+                               f"print(json.dumps([m for m in {HEAVY!r} if m in sys.modules]))"))
+    assert loaded == []
+
+
+def test_a_submodule_import_does_not_rebind_a_public_name():
+    # ipoc_cosim.paper imports ipoc_cosim.lqr, which would set the package attribute "lqr" to the module
+    out = _fresh("import ipoc_cosim.paper, ipoc_cosim, inspect; print(inspect.isfunction(ipoc_cosim.lqr))")
+    assert out.strip() == "True"
