@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench clean
+.PHONY: run test bench figures clean
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is required, found " + sys.version.split()[0])'
@@ -19,6 +19,15 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# The figures the README shows live in docs/figures/ (results/ is git-ignored): the paper run's figures 2-6
+# and the default sweep's heat map, regenerated here and copied over; tests/test_figures.py checks the first five.
+FIGURES := fig2_cart_position fig3_cart_velocity fig4_pendulum_angle fig5_angular_velocity fig6_control_signal
+figures: $(STAMP)
+	$(BIN)/ipoc-cosim run --out results
+	$(BIN)/ipoc-cosim sweep --out results/sweep --fresh --quiet
+	mkdir -p docs/figures
+	cp $(FIGURES:%=results/%.png) results/sweep/sweep_heatmap.png docs/figures/
 
 bench: $(STAMP)
 	$(BIN)/python -m bench
