@@ -20,3 +20,14 @@ def designs():
 @pytest.fixture(scope="session")
 def paper_variant_designs():
     return paper_designs("paper")
+
+
+# Fixtures that build FMUs (several seconds per session): a test that uses one is slow whether or not its
+# module says so, so `pytest -m "not slow"` never pays for a build.
+FMU_BUILDING_FIXTURES = frozenset({"built_fmus", "sweep_fmus"})
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if FMU_BUILDING_FIXTURES & set(getattr(item, "fixturenames", ())) and item.get_closest_marker("slow") is None:
+            item.add_marker(pytest.mark.slow)

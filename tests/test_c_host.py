@@ -19,6 +19,8 @@ import memcheck
 from ipoc_cosim.interop.native import embedding_environment, libpython_path
 from ipoc_cosim.pdc import pdc
 
+pytestmark = pytest.mark.slow  # compiles a C host, runs valgrind, builds the paper FMUs
+
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
 SOURCE = Path(__file__).resolve().parent / "c_host" / "fmu_host.c"

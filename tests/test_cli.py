@@ -55,6 +55,7 @@ def test_design_prints_all_16_gains_and_takes_a_name(tmp_path, capsys):
     assert "K (rule 1, rule 16)" not in out
 
 
+@pytest.mark.slow
 def test_build_two_named_theorem2_designs_side_by_side(tmp_path, capsys):
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     assert run_cli(capsys, "design", "--alpha", "0.5", "-o", str(a))[0] == 0
@@ -86,6 +87,7 @@ def test_design_bad_input(argv, needle, capsys):
     assert code == 2 and needle in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_build_simulate_validate_plot(tmp_path, capsys, designs):
     dj = designs["theorem2"].save(tmp_path / "theorem2.json")
     code, out, _ = run_cli(capsys, "build", "--design", str(dj), "--out", str(tmp_path / "fmu"))
@@ -107,6 +109,7 @@ def fmus(built_fmus):
     return str(built_fmus["plant"]), str(built_fmus["theorem2"])
 
 
+@pytest.mark.slow
 def test_simulate_bad_input(tmp_path, capsys, fmus):
     plant, ctrl = fmus
     not_fmu = tmp_path / "notes.fmu"
@@ -129,6 +132,7 @@ def test_simulate_bad_input(tmp_path, capsys, fmus):
         assert err.count("\n") == 1 and needle in err, (argv, err)
 
 
+@pytest.mark.slow
 def test_simulate_system_file_takes_x0(tmp_path, capsys, fmus):
     plant, ctrl = fmus
     system = tmp_path / "system.json"
@@ -145,6 +149,7 @@ def test_simulate_system_file_takes_x0(tmp_path, capsys, fmus):
     assert [cols[n][0] for n in ("x_d", "dx_d", "phi", "dphi")] == [0.01, 0.0, 0.2, 0.3]
 
 
+@pytest.mark.slow
 def test_run_end_to_end(tmp_path, capsys):
     out = tmp_path / "results"
     code, text, err = run_cli(capsys, "run", "--out", str(out), "--stop", "4", "--step", "0.01", "--quiet")
@@ -187,6 +192,7 @@ def test_parser_lists_all_commands():
     assert all(c in text for c in COMMANDS)
 
 
+@pytest.mark.slow
 def test_export_ssp_then_simulate_it(tmp_path, capsys, fmus):
     plant, ctrl = fmus
     ssp = tmp_path / "system.ssp"

@@ -230,6 +230,7 @@ def test_simulate_checks_outputs_first(tmp_path, capsys):
     assert "file not found" in bad(capsys, "simulate", *missing, "--csv", str(tmp_path / "log.csv"))
 
 
+@pytest.mark.slow
 def test_simulate_x0_needs_a_plant_instance(tmp_path, capsys, built_fmus):
     system = tmp_path / "system.json"
     system.write_text(json.dumps({"instances": [{"name": "pendulum", "fmu": str(built_fmus["plant"])}]}))

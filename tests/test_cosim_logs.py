@@ -14,6 +14,8 @@ import pytest
 from ipoc_cosim.closed_loop import closed_loop_system
 from ipoc_cosim.cosim import CosimError, Master
 
+pytestmark = pytest.mark.slow  # builds the paper FMUs
+
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
 GENERIC = "Fatal py exception encountered"

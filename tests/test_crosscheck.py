@@ -18,6 +18,8 @@ from fmpy.util import read_ref_opt_file
 from ipoc_cosim.crosscheck import DEFAULT_STEP, DEFAULT_STOP, files_of, force_profile, plant_case, read_crosscheck
 from ipoc_cosim.pdc import pdc
 
+pytestmark = pytest.mark.slow  # builds the paper FMUs
+
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
 KEYS = ("plant", "theorem1", "theorem2", "lqr")

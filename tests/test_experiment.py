@@ -10,6 +10,8 @@ from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_pa
 from ipoc_cosim.experiment import run_paper
 from ipoc_cosim.params import PAPER, STATE_NAMES
 
+pytestmark = pytest.mark.slow  # builds the paper FMUs, 20 s co-simulations
+
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
 

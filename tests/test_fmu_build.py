@@ -28,6 +28,8 @@ from ipoc_cosim.params import PAPER, Params
 from ipoc_cosim.pdc import pdc_scalar
 from ipoc_cosim.plant import rk4_step_scalar
 
+pytestmark = pytest.mark.slow  # builds the paper FMUs
+
 pytest_plugins = ("fmu_fixtures",)  # built_fmus, unzipped, open_fmu
 
 REPO = Path(__file__).resolve().parent.parent

@@ -15,6 +15,8 @@ from ipoc_cosim.params import PAPER
 from ipoc_cosim.pdc import pdc, pdc_scalar
 from ipoc_cosim.plant import rk4_step_scalar
 
+pytestmark = pytest.mark.slow  # builds the paper FMUs
+
 pytest_plugins = ("fmu_fixtures",)  # built_fmus, unzipped, open_fmu
 
 #: 6^4 = 1296 states, inside the box and beyond it (premises clipped there), phi = 0 included.

@@ -13,6 +13,8 @@ from fmu_helpers import STATES, expect_error
 from ipoc_cosim.params import PAPER
 from ipoc_cosim.plant import rhs_scalar, rk4_step_scalar, substeps
 
+pytestmark = pytest.mark.slow  # builds the paper FMUs
+
 pytest_plugins = ("fmu_fixtures",)  # built_fmus, unzipped, open_fmu
 
 P = PAPER.params

@@ -24,6 +24,8 @@ from ipoc_cosim.params import PAPER, STATE_NAMES  # noqa: E402
 from ipoc_cosim.pdc import pdc  # noqa: E402
 from ipoc_cosim.plant import rk4_step_scalar  # noqa: E402
 
+pytestmark = pytest.mark.slow  # builds the paper FMUs, runs libcosim in subprocesses
+
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
 STOP, STEP = 20.0, 1e-3

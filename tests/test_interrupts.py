@@ -24,6 +24,7 @@ def _slave_class(prefix: str) -> type:
     raise LookupError(prefix)
 
 
+@pytest.mark.slow
 def test_ctrl_c_inside_an_fmu_is_an_interrupt(built_fmus, monkeypatch):
     system = closed_loop_system(built_fmus["plant"], built_fmus["theorem2"], x0_parameters(PAPER.x0))
     with Master(system, step=1e-3) as master:

@@ -44,6 +44,7 @@ def test_g_03_alpha_09_is_infeasible():
         lmi.theorem2(TSModel(params=Params(g=0.3)), alpha=0.9, lam=7.0, x0=PAPER.x0)
 
 
+@pytest.mark.slow
 def test_max_alpha_matches_independent_bisection(model):
     d = lmi.max_alpha(model, lam=7.0, x0=PAPER.x0, tol=1e-3)
     assert d.options["alpha_tol"] <= 1e-3 and d.certificate.ok
@@ -51,6 +52,7 @@ def test_max_alpha_matches_independent_bisection(model):
     assert abs(d.alpha - straightforward_max_alpha(model, 7.0, PAPER.x0, tol=2e-3)) < 1e-2
 
 
+@pytest.mark.slow
 def test_max_alpha_without_output_constraint_and_with_region(model):
     assert lmi.max_alpha(model, lam=None, tol=2e-3).alpha == pytest.approx(1.28, abs=0.02)
     d = lmi.max_alpha(model, lam=7.0, x0=PAPER.x0, region=True, tol=2e-3)

@@ -18,7 +18,8 @@ from ipoc_cosim.cosim import pythonfmu_exit
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/maps (Linux)")
+pytestmark = [pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/maps (Linux)"),
+              pytest.mark.slow]  # runs valgrind on fmpy scripts, builds the paper FMUs
 
 # fmpy's simulate_fmu as a user's script would call it: it extracts the FMU into a temporary folder,
 # frees the instance, "unloads" the library (a no-op for these binaries) and deletes the folder

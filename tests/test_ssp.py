@@ -19,6 +19,8 @@ from ipoc_cosim.params import PAPER
 from ipoc_cosim.ssp import (NS, OSP_FILE, export_osp, export_ssp, load_system, read_ssp, schema_dir, validate_osp,
                             validate_ssd, validate_ssv)
 
+pytestmark = pytest.mark.slow  # builds the paper FMUs, runs libcosim
+
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
 STOP, STEP = 5.0, 1e-3

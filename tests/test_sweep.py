@@ -19,6 +19,8 @@ from ipoc_cosim.sweep.command import add_parser
 from ipoc_cosim.sweep.evaluate import Job, cache_size, cached_master, fmu_key, run_batch
 from ipoc_cosim.sweep.store import JOURNAL_FILE, SETTINGS_FILE
 
+pytestmark = pytest.mark.slow  # builds the sweep FMUs, starts Dask clusters
+
 GRID_4X4 = {"phi0": "-1:1:4", "dphi0": "-6:6:4", "x_d0": 0, "dx_d0": 0, "m0": 1.5, "m1": 0.3, "l": 0.3}
 STOP = 2.0
 

@@ -42,6 +42,7 @@ def _kill_group(proc: subprocess.Popen) -> None:
         proc.wait(timeout=60)
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_a_local_cluster_then_resume(tmp_path):
     out = tmp_path / "sweep"
     # 80 points of 5 s through the FMUs on 2 workers, one point per task: seconds of work left when the
