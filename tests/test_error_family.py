@@ -62,9 +62,9 @@ def test_every_project_exception_is_an_input_error_a_run_error_or_an_interrupt()
 def test_the_not_yet_rebased_list_names_only_existing_strays():
     found = _exception_classes()
     for name in NOT_YET_REBASED:
-        if name in found:  # still defined there: it must still need the exemption
-            rebased = issubclass(found[name], (InputError, RunError, KeyboardInterrupt))
-            assert not rebased, f"{name} is re-based now: drop it from NOT_YET_REBASED"
+        assert name in found, f"{name} is no longer defined: drop it from NOT_YET_REBASED"
+        rebased = issubclass(found[name], (InputError, RunError, KeyboardInterrupt))
+        assert not rebased, f"{name} is re-based now: drop it from NOT_YET_REBASED"
 
 
 @pytest.mark.parametrize("name, root", [

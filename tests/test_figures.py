@@ -1,6 +1,7 @@
 """The figures the README shows (docs/figures/) are what ``ipoc-cosim run`` draws now (``make figures``)."""
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -21,6 +22,17 @@ def test_the_readme_links_the_committed_figures():
         assert (FIGURES / name).is_file(), name
         assert f"](docs/figures/{name})" in readme, name
     assert "](results/" not in readme  # results/ is git-ignored
+
+
+@pytest.mark.skipif(shutil.which("git") is None or not (ROOT / ".git").exists(), reason="not a git checkout")
+def test_what_run_and_sweep_write_is_git_ignored():
+    # what `make run` / `ipoc-cosim run` and `ipoc-cosim sweep` write, so neither dirties `git status`
+    written = ["results/summary.json", "results/theorem1.csv", "results/fig2_cart_position.png",
+               "results/fmu/IpocPlant.fmu", "results/sweep/sweep_heatmap.png", "results/sweep/sweep_journal.csv"]
+    proc = subprocess.run(["git", "check-ignore", "--no-index", *written], cwd=ROOT, capture_output=True, text=True)
+    assert sorted(proc.stdout.split()) == sorted(written)
+    tracked = subprocess.run(["git", "ls-files", "results"], cwd=ROOT, capture_output=True, text=True).stdout
+    assert tracked.split() == []
 
 
 @pytest.mark.slow

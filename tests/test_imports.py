@@ -121,8 +121,11 @@ def test_the_import_graph_sees_lazy_and_relative_imports():
 
 def test_no_import_cycle():
     graph = {name: imports_of(name) for name in MODULES}
-    cycles = [sorted(c) for c in import_cycles(graph) if c not in KNOWN_CYCLES]
-    assert cycles == [], f"import cycles: {cycles}"
+    found = import_cycles(graph)
+    new = [sorted(c) for c in found if c not in KNOWN_CYCLES]
+    assert new == [], f"import cycles: {new}"
+    gone = [sorted(c) for c in KNOWN_CYCLES if c not in found]
+    assert gone == [], f"no longer a cycle, drop it from KNOWN_CYCLES: {gone}"
 
 
 def test_the_master_does_not_import_the_ssp_package():
