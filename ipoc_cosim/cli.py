@@ -16,6 +16,7 @@ from typing import Any, NoReturn, Sequence
 import numpy as np
 
 from .atomic import check_output_dir, check_output_file
+from .numbers import parse_number, parse_numbers
 
 EXIT_FAILURE, EXIT_USAGE = 1, 2
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
@@ -34,6 +35,8 @@ class CliParser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         msg = " ".join(message.split())
+        if msg.endswith("expected one argument"):
+            msg += " (a value starting with '-' needs '=', e.g. --x0=-0.1,0,0.2,0)"
         self.exit(EXIT_USAGE, f"{self.prog}: error: {msg} (see {self.prog} --help)\n")
 
     def parse_args(self, args: Sequence[str] | None = None, namespace: Any = None) -> argparse.Namespace:
@@ -53,18 +56,27 @@ class CliParser(argparse.ArgumentParser):
 
 def _floats(text: str, n: int | None, what: str) -> list[float]:
     try:
-        vals = [float(v) for v in text.replace(";", ",").split(",") if v.strip()]
-    except ValueError:
-        raise UsageError(f"{what} must be comma-separated numbers, got {text!r}") from None
-    if n is not None and len(vals) != n:
-        raise UsageError(f"{what} needs {n} numbers, got {len(vals)} in {text!r}")
-    return vals
+        return parse_numbers(text, n, what)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _number(text: str) -> float:
+    """argparse type: the shared number syntax (:mod:`ipoc_cosim.numbers`), e.g. 0.5, pi/6."""
+    try:
+        return parse_number(text, "the value")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _matrix(text: str) -> np.ndarray:
-    rows = [_floats(r, 4, "each row of C") for r in text.split(";") if r.strip()]
+    rows = [_floats(r, 4, "each row of --C") for r in text.split(";") if r.strip()]
     if not rows:
-        raise UsageError("C needs at least one row of 4 numbers")
+        raise UsageError("--C needs at least one row of 4 numbers")
+    for k, row in enumerate(rows, start=1):
+        if not any(row):
+            raise UsageError(f"--C row {k} is all zeros: the output y = C x it bounds would be 0; "
+                             f"give each row a nonzero entry (default '1,0,0,0;0,0,1,0')")
     return np.array(rows)
 
 
@@ -77,10 +89,12 @@ def _assignments(items: Sequence[str]) -> dict[str, dict[str, float | str]]:
         if not sep or not dot or not var:
             raise UsageError(f"--set expects instance.variable=value, got {item!r}")
         try:
-            val: float | str = float(value)
+            val: float | str = parse_number(value)
         except ValueError:
-            val = value
-        out.setdefault(inst, {})[var] = val
+            val = value.strip()
+        if var.strip() in out.get(inst.strip(), {}):
+            raise UsageError(f"--set {inst.strip()}.{var.strip()} is given twice")
+        out.setdefault(inst.strip(), {})[var.strip()] = val
     return out
 
 
@@ -98,7 +112,7 @@ def _add_plant_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--model", choices=("exact", "paper"),
                    help="T–S model variant: exact embedding of eq. (4) or eq. (9) as printed (default exact)")
     for k, unit in (("m0", "kg"), ("m1", "kg"), ("l", "m"), ("g", "m/s^2")):
-        g.add_argument(f"--{k}", type=float, help=f"{k} ({unit}); default: the paper preset, g = 9.81")
+        g.add_argument(f"--{k}", type=_number, help=f"{k} ({unit}); default: the paper preset, g = 9.81")
 
 
 _PLANT_FLAGS = (("model", "--model"), ("m0", "--m0"), ("m1", "--m1"), ("l", "--l"), ("g", "--g"))
@@ -160,7 +174,7 @@ def cmd_design(args) -> int:
     variant = args.model or "exact"
     C = _matrix(args.C) if args.C else C_DEFAULT
     model = TSModel(params=_params(args), box=PAPER.box, variant=variant, C=C)
-    x0 = _floats(args.x0, 4, "--x0") if args.x0 else PAPER.x0
+    x0 = _floats(args.x0, 4, "--x0") if args.x0 is not None else PAPER.x0
     lam = None if args.no_lambda else (args.lam if args.lam is not None else LAM)
     solver = args.solver or "CLARABEL"
     if args.theorem == "lqr":
@@ -237,7 +251,11 @@ def _system_from_args(args):
         if not f.exists():
             raise UsageError(f"file not found: {f}")
     sets = _assignments(args.set)
-    x0 = x0_parameters(_floats(args.x0, 4, "--x0")) if args.x0 else {}
+    x0 = x0_parameters(_floats(args.x0, 4, "--x0")) if args.x0 is not None else {}
+    twice = sorted(set(x0) & set(sets.get(PLANT, {})))
+    if twice:
+        raise UsageError(f"--x0 and --set {', '.join(f'{PLANT}.{n}' for n in twice)} both set the initial state: "
+                         f"give it once")
     if len(files) == 1 and (files[0].suffix.lower() in (".json", ".ssp", ".ssd") or files[0].is_dir()):
         system = System.from_file(files[0])
         if x0:
@@ -337,13 +355,13 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("design", help="LMI design (Theorem 1 / 2) or the LQR baseline → Design JSON")
     d.add_argument("--theorem", choices=("1", "2", "lqr"), default="2")
     a = d.add_mutually_exclusive_group()
-    a.add_argument("--alpha", type=float, help="decay rate (1/s) for Theorem 2 (default 0.9)")
+    a.add_argument("--alpha", type=_number, help="decay rate (1/s) for Theorem 2 (default 0.9)")
     a.add_argument("--max-alpha", action="store_true", default=None, help="find the largest alpha by bisection")
-    d.add_argument("--tol", type=float, help="bisection tolerance on alpha for --max-alpha (default 1e-3)")
+    d.add_argument("--tol", type=_number, help="bisection tolerance on alpha for --max-alpha (default 1e-3)")
     lam = d.add_mutually_exclusive_group()
-    lam.add_argument("--lam", type=float, help="output bound lambda (default 7)")
+    lam.add_argument("--lam", type=_number, help="output bound lambda (default 7)")
     lam.add_argument("--no-lambda", action="store_true", default=None, help="drop the output constraint")
-    d.add_argument("--mu", type=float, help="input bound mu (N) for the known x0")
+    d.add_argument("--mu", type=_number, help="input bound mu (N) for the known x0")
     d.add_argument("--C", help="output matrix rows 'a,b,c,d;...' (default '1,0,0,0;0,0,1,0' = [x_d; phi])")
     d.add_argument("--region", action="store_true", default=None,
                    help="keep the invariant ellipsoid inside the modelling box")
@@ -364,8 +382,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="co-simulate plant + controller FMUs, or a system file")
     s.add_argument("files", nargs="+", help="PLANT.fmu CONTROLLER.fmu, or SYSTEM.json / SYSTEM.ssp / SYSTEM.ssd")
     s.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"))
-    s.add_argument("--step", type=float, help="communication step (s), default 1e-3")
-    s.add_argument("--stop", type=float, help="stop time (s), default 20")
+    s.add_argument("--step", type=_number, help="communication step (s), default 1e-3")
+    s.add_argument("--stop", type=_number, help="stop time (s), default 20")
     s.add_argument("--x0", help="plant initial state x_d,dx_d,phi,dphi (a system file needs an instance 'plant')")
     s.add_argument("--set", action="append", metavar="INST.VAR=VALUE", help="parameter override (repeatable)")
     s.add_argument("--log-every", type=int, default=1, help="log every Nth communication point")
@@ -376,8 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="the main job: paper case end to end → results/")
     r.add_argument("--out", "-o", default="results", help="output folder (default results)")
-    r.add_argument("--stop", type=float, default=20.0, help="horizon (s), default 20")
-    r.add_argument("--step", type=float, default=1e-3, help="communication step (s), default 1e-3")
+    r.add_argument("--stop", type=_number, default=20.0, help="horizon (s), default 20")
+    r.add_argument("--step", type=_number, default=1e-3, help="communication step (s), default 1e-3")
     r.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_plant_args(r)

@@ -28,8 +28,14 @@ def closed_loop_system(plant_fmu: "str | Path | bytes", controller_fmu: "str | P
 
 
 def x0_parameters(x0) -> dict[str, float]:
-    """Initial state (4,) → the plant FMU's start parameters."""
-    return {f"{n}0": float(v) for n, v in zip(STATE_NAMES, x0)}
+    """Initial state (4,) → the plant FMU's start parameters. Raises ValueError unless 4 finite numbers."""
+    values = list(x0)
+    if len(values) != len(STATE_NAMES):
+        raise ValueError(f"x0 needs {len(STATE_NAMES)} numbers ({', '.join(STATE_NAMES)}), got {len(values)}")
+    if not all(isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
+               and np.isfinite(v) for v in values):
+        raise ValueError(f"x0 must be 4 finite numbers, got {', '.join(map(str, values))}")
+    return {f"{n}0": float(v) for n, v in zip(STATE_NAMES, values)}
 
 
 def trajectory_columns(data: np.ndarray) -> dict[str, np.ndarray]:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -115,7 +115,9 @@ class Design:
         if extras:
             lines.append("  " + ", ".join(extras))
         if self.options.get("alpha_tol") is not None:
-            lines.append(f"  largest alpha found by bisection to {self.options['alpha_tol']:g}")
+            upper = self.options.get("alpha_upper")
+            lines.append(f"  largest alpha found by bisection to {self.options['alpha_tol']:g}"
+                         + (f": feasible at {self.alpha:g}, infeasible at {upper:g}" if upper is not None else ""))
         if self.x0:
             phi, dphi, inside = self.level_set_extent(self.x0)
             lines.append(f"  level set through x0 reaches |phi| <= {phi:.3g} rad, |dphi| <= {dphi:.3g} rad/s: "
@@ -148,18 +150,43 @@ class Design:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Design":
+        """The design a JSON object describes, its certificate recomputed from its own Z, G = K Z and model
+        (:mod:`ipoc_cosim.certify`); raises ValueError (one line) when the stated certificate, Q or bounds
+        contradict the gains, or the object is malformed."""
+        from .certify import design_problems
+
+        if not isinstance(d, dict):
+            raise ValueError(f"a design is a JSON object, got a JSON {_json_kind(d)}")
         if d.get("format") != FORMAT:
             raise ValueError(f"not an ipoc-cosim design (format must be {FORMAT!r}, got {d.get('format')!r})")
+        missing = [k for k in ("theorem", "variant", "params", "box", "K", "Z", "bounds", "C", "x0") if k not in d]
+        if missing:
+            raise ValueError(f"design is missing {', '.join(missing)}")
         cert = d.get("certificate") or {}
-        return cls(
-            theorem=d["theorem"], variant=d["variant"], params=Params(**d["params"]), box=Box(**d["box"]),
-            K=np.array(d["K"]), Z=np.array(d["Z"]), bounds=np.array(d["bounds"]), C=np.array(d["C"]),
-            x0=tuple(d["x0"]), alpha=d.get("alpha"), lam=d.get("lambda"), mu=d.get("mu"),
-            region=bool(d.get("region", False)), solver=d.get("solver", ""), status=d.get("status", ""),
-            times=dict(d.get("times", {})),
-            certificate=Certificate(dict(cert.get("margins", {})), float(cert.get("tol", 0.0))),
-            options=dict(d.get("options", {})),
-        )
+        if not isinstance(cert, dict) or not isinstance(cert.get("margins", {}), dict):
+            raise ValueError("design 'certificate' must be an object with 'margins' (name → number)")
+        for k in ("params", "box", "times", "options"):
+            if k in d and not isinstance(d[k], dict):
+                raise ValueError(f"design {k!r} must be a JSON object, got a JSON {_json_kind(d[k])}")
+        try:
+            design = cls(
+                theorem=d["theorem"], variant=d["variant"], params=Params(**d["params"]), box=Box(**d["box"]),
+                K=_array(d["K"], "K"), Z=_array(d["Z"], "Z"), bounds=_array(d["bounds"], "bounds"),
+                C=_array(d["C"], "C"), x0=tuple(float(v) for v in d["x0"]), alpha=_opt_float(d, "alpha"),
+                lam=_opt_float(d, "lambda"), mu=_opt_float(d, "mu"), region=bool(d.get("region", False)),
+                solver=str(d.get("solver", "")), status=str(d.get("status", "")), times=dict(d.get("times", {})),
+                options=dict(d.get("options", {})),
+            )
+        except TypeError as exc:
+            raise ValueError(f"design has a field of the wrong type: {exc}") from None
+        stored = {str(k): float(v) for k, v in (cert.get("margins") or {}).items()}
+        problems = design_problems(design, stored, _array(d["Q"], "Q") if "Q" in d else None)
+        if problems:
+            raise ValueError(f"{design.name} design contradicts its gains: {problems[0]}"
+                             + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
+        from .certify import recompute
+
+        return replace(design, certificate=recompute(design))
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=1)
@@ -178,6 +205,34 @@ class Design:
         if not path.is_file():
             raise ValueError(f"design file not found: {path}")
         try:
-            return cls.from_json(path.read_text())
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{path} is not a readable design JSON file: {exc}") from None
+        try:
+            return cls.from_json(text)
+        except json.JSONDecodeError as exc:
             raise ValueError(f"{path} is not a valid design JSON file: {exc}") from None
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: {exc}") from None
+
+
+def _json_kind(v: Any) -> str:
+    return {list: "array", str: "string", bool: "boolean", type(None): "null", dict: "object"}.get(
+        type(v), "number")
+
+
+def _array(v: Any, name: str) -> np.ndarray:
+    try:
+        arr = np.array(v, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"design {name!r} must be an array of numbers") from None
+    return arr
+
+
+def _opt_float(d: dict[str, Any], key: str) -> float | None:
+    v = d.get(key)
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError(f"design {key!r} must be a number or null, got a JSON {_json_kind(v)}")
+    return float(v)

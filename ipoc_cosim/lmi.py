@@ -25,6 +25,7 @@ from .params import initial_state
 from .ts_model import TSModel
 
 MARGIN = 1e-6
+MIN_BRACKET = 1e-6  # max_alpha: below this, alpha = 0 is the answer
 SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS")
 PAIRS: tuple[tuple[int, int], ...] = tuple((i, j) for i in range(N_RULES) for j in range(i + 1, N_RULES))
 NZ = 10
@@ -355,11 +356,13 @@ def max_alpha(model: TSModel, lam: float | None = 7.0, x0: Iterable[float] | Non
               alpha_hi: float = 2.0) -> Design:
     """The largest decay rate (the GEVP "maximise alpha") by bisection on the DPP parameter alpha.
 
-    Returns the design at the largest feasible alpha found; ``options['alpha_tol']`` is the bracket width
-    (<= tol) and ``options['alpha_upper']`` the smallest alpha found infeasible.
+    Returns the design at the largest feasible alpha found, a lower bound of the largest within ``tol``;
+    ``options['alpha_tol']`` is the final bracket width (<= tol) and ``options['alpha_upper']`` the smallest
+    alpha found infeasible. A coarse ``tol`` still bisects until a positive feasible alpha is found (alpha = 0
+    is returned only when no alpha > ``MIN_BRACKET`` is feasible), so ``tol`` never buys a trivial answer.
     """
-    if not (tol > 0):
-        raise ValueError(f"tol must be > 0, got {tol!r}")
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a finite number > 0, got {tol!r}")
     x0t = tuple(float(v) for v in x0) if x0 is not None else None
     base = LmiOptions(alpha=0.0, lam=lam, mu=mu, region=region, x0=x0t)
     t0 = time.perf_counter()
@@ -381,7 +384,7 @@ def max_alpha(model: TSModel, lam: float | None = 7.0, x0: Iterable[float] | Non
         if hi > 1e3:
             raise DesignError("theorem2", _opt_dict(base, solver), "unbounded", "alpha > 1000 still feasible")
     steps = 0
-    while hi - lo > tol:
+    while hi - lo > tol or (lo == 0.0 and hi > MIN_BRACKET):
         mid = 0.5 * (lo + hi)
         v = feasible(mid)
         steps += 1

@@ -13,7 +13,9 @@ def test_json_round_trip_is_exact(designs, tmp_path):
         assert np.array_equal(e.K, d.K) and np.array_equal(e.Z, d.Z) and np.array_equal(e.bounds, d.bounds)
         assert (e.theorem, e.variant, e.params, e.box, e.alpha, e.lam, e.mu) == \
                (d.theorem, d.variant, d.params, d.box, d.alpha, d.lam, d.mu)
-        assert e.certificate.margins == d.certificate.margins
+        # recomputed from the loaded Z and G = K Z, not read from the file: equal up to rounding
+        assert e.certificate.margins.keys() == d.certificate.margins.keys()
+        assert e.certificate.margins == pytest.approx(d.certificate.margins, rel=1e-9, abs=1e-12)
         assert not list(tmp_path.glob(".*.tmp"))
 
 

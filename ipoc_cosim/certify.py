@@ -1,0 +1,157 @@
+"""Re-checking a design's claim from its own numbers: the certificate recomputed from Z, G = K Z and the model,
+never read from a file.
+
+* :func:`recompute` — the certificate of a Design's gains (the LMI blocks of its theorem and options at
+  (Z, G = K Z) on the T–S model of its params/box/variant/C; for the LQR baseline P = Z^-1 > 0 and the
+  linearised Lyapunov decrease).
+* :func:`design_problems` — what is wrong with a Design as loaded (a Q that is not Z^-1, bounds that are not
+  the model's, a certificate that does not hold or differs from the stored one), one line each.
+* :func:`check_baked_gains` — the same for the gains, bounds and Q baked into a controller FMU, against the
+  design that FMU claims to carry.
+
+Design core only (numpy, the LMI blocks); no FMI package.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Mapping
+
+import numpy as np
+
+if TYPE_CHECKING:  # design.py imports this module lazily (lmi imports design)
+    from .design import Certificate, Design
+
+#: |recomputed − stored| allowed for each margin (absolute + relative to the stored value).
+MARGIN_ATOL, MARGIN_RTOL = 1e-7, 1e-6
+#: relative tolerance of the matrix identities Q = Z^-1, K_fmu = K, bounds = the model's.
+MATRIX_RTOL = 1e-9
+
+
+def _model(design: "Design"):
+    from .ts_model import TSModel
+
+    return TSModel(params=design.params, box=design.box, variant=design.variant, C=np.atleast_2d(design.C))
+
+
+def recompute(design: "Design", K: np.ndarray | None = None, Z: np.ndarray | None = None) -> "Certificate":
+    """The certificate of ``design``'s theorem and options evaluated at gains K (16, 4) and Z (4, 4)
+    (default: the design's own); every margin is an eigenvalue (> 0: the block holds)."""
+    from .design import Certificate
+    from .lmi import LmiOptions, certify
+
+    K = np.asarray(design.K if K is None else K, dtype=float)
+    Z = np.asarray(design.Z if Z is None else Z, dtype=float)
+    if design.theorem == "lqr":
+        from .lqr import linearisation
+
+        P = np.linalg.inv(Z)
+        P = 0.5 * (P + P.T)
+        A, B = linearisation(design.params)
+        Acl = A - B @ K[:1]
+        dec = -(Acl.T @ P + P @ Acl)
+        margins = {"P>0": float(np.linalg.eigvalsh(P)[0]),
+                   "linearised decrease": float(np.linalg.eigvalsh(0.5 * (dec + dec.T))[0])}
+        if np.max(np.abs(K - K[:1])) > MATRIX_RTOL * max(1.0, float(np.max(np.abs(K)))):
+            margins["same gain in every rule"] = -float(np.max(np.abs(K - K[:1])))
+        return Certificate(margins, 0.0)
+    opts = LmiOptions(alpha=float(design.alpha or 0.0), lam=design.lam, mu=design.mu, region=design.region,
+                      x0=tuple(design.x0) if design.x0 else None)
+    G = K @ Z
+    return certify(_model(design), 0.5 * (Z + Z.T), G, opts)
+
+
+def _fmt(v: float) -> str:
+    return f"{float(v):.3e}"
+
+
+def compare_margins(recomputed: "Certificate", stored: Mapping[str, float]) -> list[str]:
+    """Differences between a recomputed certificate and the margins a file states (one line each)."""
+    problems = []
+    missing = sorted(set(recomputed.margins) - set(stored))
+    extra = sorted(set(stored) - set(recomputed.margins))
+    if missing or extra:
+        problems.append("the stated certificate lists other LMIs than the design's theorem and options have"
+                        + (f" (missing: {', '.join(missing[:3])})" if missing else "")
+                        + (f" (unexpected: {', '.join(extra[:3])})" if extra else ""))
+    for name, value in recomputed.margins.items():
+        if name in stored:
+            s = float(stored[name])
+            if not abs(value - s) <= MARGIN_ATOL + MARGIN_RTOL * abs(s):
+                problems.append(f"the stated margin of {name!r} is {_fmt(s)}, its gains give {_fmt(value)}")
+                break
+    return problems
+
+
+def _failed(cert: "Certificate") -> list[str]:
+    if cert.ok:
+        return []
+    bad = [k for k, v in cert.margins.items() if not v > -cert.tol]
+    return [f"the certificate does not hold for these gains: {cert.worst!r} has eigenvalue {_fmt(cert.min_margin)}"
+            f" ({len(bad)} of {len(cert.margins)} LMIs fail)"]
+
+
+def design_problems(design: "Design", stored_margins: Mapping[str, float] | None = None,
+                    stored_Q: np.ndarray | None = None) -> list[str]:
+    """What contradicts ``design``'s claim: Z not symmetric positive definite, a stored Q that is not Z^-1
+    (or not symmetric), bounds that are not those of its model, a recomputed certificate that fails or
+    differs from ``stored_margins``. Empty when everything holds."""
+    problems: list[str] = []
+    Z = np.asarray(design.Z, dtype=float)
+    scale = max(1.0, float(np.max(np.abs(Z))))
+    if np.max(np.abs(Z - Z.T)) > MATRIX_RTOL * scale:
+        problems.append("Z is not symmetric")
+    elif np.linalg.eigvalsh(Z)[0] <= 0:
+        problems.append(f"Z is not positive definite (smallest eigenvalue {_fmt(np.linalg.eigvalsh(Z)[0])})")
+    if problems:
+        return problems
+    if stored_Q is not None:
+        Q = np.asarray(stored_Q, dtype=float)
+        if Q.shape != (4, 4) or not np.all(np.isfinite(Q)):
+            problems.append(f"Q must be 4x4 and finite, got shape {Q.shape}")
+        else:
+            qs = max(1.0, float(np.max(np.abs(Q))))
+            if np.max(np.abs(Q - Q.T)) > 1e-6 * qs:
+                problems.append("Q is not symmetric")
+            elif np.max(np.abs(Q - design.Q)) > 1e-6 * qs:
+                problems.append(f"Q is not Z^-1 (largest difference {_fmt(np.max(np.abs(Q - design.Q)))})")
+    model_bounds = _model(design).bounds
+    if np.max(np.abs(np.asarray(design.bounds) - model_bounds)) > 1e-6 * max(1.0, float(np.max(np.abs(model_bounds)))):
+        problems.append("bounds are not the premise bounds of the design's own params and box")
+    cert = recompute(design)
+    problems += _failed(cert)
+    if stored_margins and not problems:
+        problems += compare_margins(cert, stored_margins)
+    return problems
+
+
+def check_baked_gains(K, Q, bounds, design: "Design") -> list[str]:
+    """Check the gains K (16, 4), Lyapunov matrix Q (4, 4) and premise bounds (4, 2) baked into a controller
+    FMU against ``design``, the design the FMU claims to implement (e.g. the design JSON it carries, loaded
+    with :meth:`Design.load`, which has already re-checked the design's own certificate).
+
+    The certificate is recomputed at the baked gains (Z = Q^-1, G = K Z) on the design's model and options
+    and compared with the design's; the baked K, Q and bounds must equal the design's. Returns one line per
+    problem (empty: the FMU's claim holds).
+    """
+    problems: list[str] = []
+    arrays = {}
+    for name, value, shape in (("K", K, (16, 4)), ("Q", Q, (4, 4)), ("bounds", bounds, (4, 2))):
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != shape or not np.all(np.isfinite(arr)):
+            return [f"baked {name} must be a finite {shape[0]}x{shape[1]} array, got shape {arr.shape}"]
+        arrays[name] = arr
+    for name, ref in (("K", design.K), ("Q", design.Q), ("bounds", design.bounds)):
+        diff = float(np.max(np.abs(arrays[name] - ref)))
+        if diff > 1e-6 * max(1.0, float(np.max(np.abs(ref)))):
+            problems.append(f"baked {name} differs from the design's (largest difference {_fmt(diff)})")
+    Qb = arrays["Q"]
+    if np.max(np.abs(Qb - Qb.T)) > 1e-6 * max(1.0, float(np.max(np.abs(Qb)))):
+        return problems + ["baked Q is not symmetric"]
+    try:
+        Z = np.linalg.inv(0.5 * (Qb + Qb.T))
+    except np.linalg.LinAlgError:
+        return problems + ["baked Q is singular"]
+    cert = recompute(design, K=arrays["K"], Z=Z)
+    problems += _failed(cert)
+    if not problems:
+        problems += compare_margins(cert, design.certificate.margins)
+    return problems
