@@ -1,6 +1,7 @@
 """``ipoc-cosim``: a thin command-line shell over the library.
 
-Exit codes: 0 success, 2 usage or input errors, 1 failures (infeasible design, FMU error, …).
+Exit codes: 0 success, 2 usage or input errors, 1 failures (infeasible design, FMU error, …), 3 a simulation
+that ran to the end but diverged, 130 Ctrl-C, 143 SIGTERM (docs/errors.md).
 Errors are one line on stderr; ``--debug`` shows the traceback.
 """
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from .atomic import check_output_dir, check_output_file
 from .numbers import parse_number, parse_numbers
 
-EXIT_FAILURE, EXIT_USAGE = 1, 2
+EXIT_FAILURE, EXIT_USAGE, EXIT_DIVERGED = 1, 2, 3
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
 
@@ -189,14 +190,15 @@ def cmd_design(args) -> int:
                               mu=args.mu, region=bool(args.region), solver=solver)
     if name is not None:
         design = dataclasses.replace(design, options={**design.options, "name": name})
+    written = design.save(args.out) if args.out else None  # files first: stdout may be a pipe that closes
     print(design.summary())
     print(f"  T–S model ({variant}): largest |sum h_r (A_r x + B_r u) - eq. (4)| over the box "
           f"{mismatch(model):.1e}")
     poles = np.linalg.eigvals(linearisation(model.params)[0])
     print("  open-loop poles of the linearisation at the origin (1/s): "
           + ", ".join(f"{p.real:+.3g}" for p in sorted(poles, key=lambda p: p.real)))
-    if args.out:
-        print(f"wrote {design.save(args.out)}")
+    if written is not None:
+        print(f"wrote {written}")
     return 0
 
 
@@ -274,8 +276,32 @@ def _system_from_args(args):
     return system, sets
 
 
+def _names(text: str | None, what: str) -> list[str] | None:
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise UsageError(f"{what} needs comma-separated instance.variable names, got {text!r}")
+    return names
+
+
+def _plant_h_max(system, sets) -> float | None:
+    from .closed_loop import PLANT
+
+    for inst in system.instances:
+        if inst.name == PLANT and "h_max" in inst.parameters:
+            value = inst.parameters["h_max"]
+            break
+    else:
+        value = None
+    value = sets.get(PLANT, {}).get("h_max", value)
+    return value if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+
 def cmd_simulate(args) -> int:
+    from .closed_loop import PLANT, assess, check_substeps, trajectory_columns
     from .cosim import simulate
+    from .metrics import metrics
 
     csv = args.csv or ("results/simulation.csv" if not args.npz else None)
     for value, flag in ((csv, "--csv"), (args.npz, "--npz")):
@@ -284,18 +310,37 @@ def cmd_simulate(args) -> int:
     system, sets = _system_from_args(args)
     stop = args.stop if args.stop is not None else system.stop_time or 20.0
     step = args.step if args.step is not None else system.step or 1e-3
+    start = args.start if args.start is not None else system.start_time
     algorithm = args.algorithm or system.algorithm or "gauss-seidel"
-    result = simulate(system, stop_time=stop, step=step, algorithm=algorithm, parameters=sets or None,
-                      log_every=args.log_every,
-                      csv=csv, npz=args.npz, progress=None if not args.quiet else False)
+    h_max = _plant_h_max(system, sets)
+    if h_max is not None:
+        check_substeps(step, h_max, f"{PLANT}.h_max")
+    sink = (lambda line: print(f"fmu log: {line}", file=sys.stderr)) if args.debug_logging else None
+    result = simulate(system, stop_time=stop, step=step, start_time=start, algorithm=algorithm,
+                      parameters=sets or None, log_every=args.log_every,
+                      log_inputs=_names(args.log_inputs, "--log-inputs") or (),
+                      columns=_names(args.outputs, "--outputs"), csv=csv, npz=args.npz,
+                      progress=None if not args.quiet else False, debug_logging=args.debug_logging, log_sink=sink)
+    result = assess(result)
     print(f"{result.status}: {result.steps} macro steps of {step:g} s to t = {stop:g} s, {algorithm}, "
           f"{result.wall_time:.2f} s wall ({result.steps / max(result.wall_time, 1e-9):,.0f} steps/s)")
     last = result.data[-1]
     print("final: " + ", ".join(f"{n} = {float(last[n]):.6g}" for n in result.data.dtype.names))
+    names = result.data.dtype.names
+    if all(f"{PLANT}.{n}" in names for n in ("x_d", "dx_d", "phi", "dphi")) and "controller.u" in names:
+        cols = trajectory_columns(result.data)
+        m = metrics(cols["time"], np.column_stack([cols[n] for n in ("x_d", "dx_d", "phi", "dphi")]), cols["u"])
+        print(f"metrics: peak |x_d| {m.peak_xd:.3g} m, peak |phi| {m.peak_phi:.3g} rad, peak |u| {m.peak_u:.3g} N, "
+              f"x_d settles {m.settle_xd:.3g} s, phi settles {m.settle_phi:.3g} s (2 % band)")
     for f in (csv, args.npz):
         if f:
             print(f"wrote {f}")
-    return 0
+    for name in result.unconnected:
+        print(f"ipoc-cosim simulate: note: input {name} is connected to nothing and not set: it kept its start "
+              f"value (connect it, or --set {name}=VALUE)", file=sys.stderr)
+    if result.status != "completed":
+        print(f"ipoc-cosim simulate: {result.message}", file=sys.stderr)
+    return EXIT_DIVERGED if result.status == "diverged" else 0
 
 
 def cmd_run(args) -> int:
@@ -384,9 +429,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"))
     s.add_argument("--step", type=_number, help="communication step (s), default 1e-3")
     s.add_argument("--stop", type=_number, help="stop time (s), default 20")
+    s.add_argument("--start", type=_number, help="start time (s), default the system's, else 0")
     s.add_argument("--x0", help="plant initial state x_d,dx_d,phi,dphi (a system file needs an instance 'plant')")
     s.add_argument("--set", action="append", metavar="INST.VAR=VALUE", help="parameter override (repeatable)")
     s.add_argument("--log-every", type=int, default=1, help="log every Nth communication point")
+    s.add_argument("--outputs", metavar="INST.VAR,...", help="log only these outputs / logged inputs (default all)")
+    s.add_argument("--log-inputs", metavar="INST.VAR,...", help="also log these inputs, e.g. plant.u")
+    s.add_argument("--debug-logging", action="store_true",
+                   help="switch the FMUs' debug logging on and print their log messages on stderr")
     s.add_argument("--csv", help="CSV log (default results/simulation.csv)")
     s.add_argument("--npz", help="also write a .npz log")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -421,20 +471,48 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_NUMPY_REPR = re.compile(r"np\.(?:float|int|bool_?)\d*\(([^()]*)\)")
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    msg = text.splitlines()[0] if text else type(exc).__name__
+    return _NUMPY_REPR.sub(r"\1", msg)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """The CLI: parse ``argv``, run the command; returns the exit code (module docstring)."""
+    from .pipes import stdout_reader_may_leave
+    from .signals import terminate_as_interrupt
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    with stdout_reader_may_leave(), terminate_as_interrupt():
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import warnings
+
+    from .signals import describe, exit_code, signal_of
+
+    debug = getattr(args, "debug", False)
     try:
-        return args.func(args)
-    except KeyboardInterrupt:
-        print("ipoc-cosim: interrupted", file=sys.stderr)
-        return 130
+        with warnings.catch_warnings():
+            if not debug:  # library warnings (cvxpy, numpy) are not the user's messages
+                warnings.simplefilter("ignore")
+            return args.func(args)
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (signals.terminate_as_interrupt)
+        if debug:
+            traceback.print_exc()
+        msg = _one_line(exc) if str(exc).strip() else describe(signal_of(exc))
+        print(f"ipoc-cosim {args.command}: {msg}", file=sys.stderr)
+        return exit_code(exc)
     except Exception as exc:  # noqa: BLE001 — one line for the user, traceback with --debug
-        if getattr(args, "debug", False):
+        if debug:
             traceback.print_exc()
         code = EXIT_USAGE if isinstance(exc, (ValueError, FileNotFoundError)) else EXIT_FAILURE
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"ipoc-cosim {args.command}: error: {msg}", file=sys.stderr)
+        print(f"ipoc-cosim {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return code
 
 

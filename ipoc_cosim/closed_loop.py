@@ -4,15 +4,19 @@ Instances are named "plant" and "controller"; the log columns are "plant.x_d", �
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
-from .cosim import Connection, Instance, System
+from .cosim import Connection, CosimResult, Instance, System
 from .params import STATE_NAMES
 
 PLANT, CONTROLLER = "plant", "controller"
+PHI_FALLEN = math.pi / 2  # |phi| beyond this: the pendulum is below the horizontal, the run diverged
+MAX_SUBSTEPS = 100_000    # RK4 sub-steps per communication step the plant FMU is allowed (ceil(h / h_max))
 
 
 def closed_loop_system(plant_fmu: "str | Path | bytes", controller_fmu: "str | Path | bytes",
@@ -48,3 +52,54 @@ def trajectory_columns(data: np.ndarray) -> dict[str, np.ndarray]:
         if key in data.dtype.names:
             cols[n] = np.asarray(data[key])
     return cols
+
+
+def check_substeps(step: float, h_max: float, where: str = f"{PLANT}.h_max") -> int:
+    """The plant FMU integrates each step h by ceil(h / h_max) RK4 sub-steps: refuse (ValueError) more than
+    MAX_SUBSTEPS, which would run for hours without a word. Returns the count."""
+    if not (isinstance(h_max, (int, float)) and math.isfinite(h_max) and h_max > 0):
+        raise ValueError(f"{where} must be a finite number > 0 s, got {h_max!r}")
+    n = math.ceil(step / h_max - 1e-9)
+    if n > MAX_SUBSTEPS:
+        raise ValueError(f"{where}={h_max:g} s with a step of {step:g} s means {n:,} RK4 sub-steps per step "
+                         f"(at most {MAX_SUBSTEPS:,}): raise h_max or shorten the step")
+    return n
+
+
+def assess(result: CosimResult) -> CosimResult:
+    """A completed closed-loop run with its status saying how it ended: "diverged" (a non-finite state,
+    |phi| > pi/2, or the controller's Lyapunov value V ending above its start value), "left the box" (the controller's in_box output went false: the T–S model, and the
+    certificate, no longer describe the plant there), else unchanged ("completed"). Results without the
+    plant's state columns, or already stopped, are returned as they are."""
+    names = result.data.dtype.names or ()
+    if result.status != "completed" or any(f"{PLANT}.{n}" not in names for n in STATE_NAMES):
+        return result
+    t = result.data["time"]
+    x = np.column_stack([result.data[f"{PLANT}.{n}"] for n in STATE_NAMES])
+    bad = ~np.all(np.isfinite(x), axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        return dataclasses.replace(result, status="diverged",
+                                   message=f"diverged: the plant state is not finite at t={t[k]:g} s")
+    fallen = np.abs(x[:, 2]) > PHI_FALLEN
+    if fallen.any():
+        k = int(np.argmax(fallen))
+        return dataclasses.replace(result, status="diverged", message=(
+            f"diverged: |phi| = {abs(x[k, 2]):.3g} rad > pi/2 at t={t[k]:g} s (the pendulum fell); "
+            f"at the end |x_d| = {abs(x[-1, 0]):.3g} m, |phi| = {abs(x[-1, 2]):.3g} rad"))
+    key_v = f"{CONTROLLER}.V"
+    if key_v in names and len(t) > 1:
+        v = result.data[key_v]
+        if np.isfinite(v[0]) and v[-1] > v[0] + 1e-12:
+            return dataclasses.replace(result, status="diverged", message=(
+                f"diverged: the Lyapunov value V = x'Qx grew from {v[0]:.3g} at t={t[0]:g} s to {v[-1]:.3g} at "
+                f"t={t[-1]:g} s; at the end |x_d| = {abs(x[-1, 0]):.3g} m, |phi| = {abs(x[-1, 2]):.3g} rad"))
+    key = f"{CONTROLLER}.in_box"
+    if key in names:
+        out = result.data[key] < 0.5
+        if out.any():
+            k = int(np.argmax(out))
+            return dataclasses.replace(result, status="left the box", message=(
+                f"left the modelling box at t={t[k]:g} s (phi = {x[k, 2]:.3g} rad, dphi = {x[k, 3]:.3g} rad/s): "
+                f"the T–S certificate does not cover the run from there"))
+    return result

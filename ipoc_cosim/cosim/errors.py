@@ -22,6 +22,8 @@ class CosimError(RuntimeError):
         status: what failed, e.g. "fmi2DoStep returned fmi2Discard".
         fmu_log: the failing instance's log messages of this run (at most LOG_KEEP of them, oldest first).
         result: the partial CosimResult (status "stopped"), or None if no run was started.
+        saved: path → rows of the ``*.partial.*`` files the stopped run's rows were written to.
+        signum: for an interrupt, the signal number (SIGINT 2, SIGTERM 15).
     """
 
     def __init__(
@@ -33,8 +35,11 @@ class CosimError(RuntimeError):
         status: str,
         fmu_log: Sequence[str] = (),
         result: CosimResult | None = None,
+        signum: int = 0,
     ) -> None:
         super().__init__(message)
+        self.signum = signum  # for an interrupt: the signal (2 SIGINT, 15 SIGTERM)
+        self.saved: dict[str, int] = {}  # files holding the rows so far (path → rows)
         self.instance = instance
         self.time = time
         self.status = status
@@ -43,4 +48,4 @@ class CosimError(RuntimeError):
 
 
 class CosimInterrupted(CosimError, KeyboardInterrupt):
-    """The run was interrupted (Ctrl-C); also catchable as KeyboardInterrupt."""
+    """The run was interrupted (Ctrl-C, or SIGTERM handled as one); also catchable as KeyboardInterrupt."""

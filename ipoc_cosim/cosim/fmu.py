@@ -18,6 +18,7 @@ import os
 import shutil
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Callable
 from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import dataclass, field
@@ -66,6 +67,7 @@ def status_name(status: int) -> str:
 # logging: one proxied C callback for all instances, dispatched on componentEnvironment
 
 _LOGS: dict[int, collections.deque[str]] = {}
+_SINKS: dict[int, Callable[[str], None]] = {}
 _ENV_IDS = itertools.count(1)
 
 
@@ -79,7 +81,11 @@ def _dispatch_log(env: int | None, instance: bytes | None, status: int, category
     level = _LEVELS[status] if 0 <= status < len(_LEVELS) else str(status)
     cat = (category or b"").decode("utf-8", "replace")
     text = (message or b"").decode("utf-8", "replace")
-    log.append(f"[{level}] {cat + ': ' if cat else ''}{text}")
+    line = f"[{level}] {cat + ': ' if cat else ''}{text}"
+    log.append(line)
+    sink = _SINKS.get(env)
+    if sink is not None:
+        sink(f"[{level}] {(instance or b'').decode('utf-8', 'replace')}: {cat + ': ' if cat else ''}{text}")
 
 
 _LOGGER_FUNC = fmi2CallbackLoggerTYPE(_dispatch_log)
@@ -232,6 +238,10 @@ def open_fmu(source: Path | bytes, label: str) -> FmuArchive:
         unzipdir = Path(tempfile.mkdtemp(prefix="ipoc_cosim_fmu_"))
         try:
             archive.extractall(unzipdir)
+        except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
+            shutil.rmtree(unzipdir, ignore_errors=True)
+            raise SystemError_(f"{where} is a damaged FMU (the zip archive is corrupt: {exc}); rebuild or "
+                               f"copy it again") from None
         except BaseException:
             shutil.rmtree(unzipdir, ignore_errors=True)
             raise
@@ -289,13 +299,17 @@ class Slave:
             next time) or "fatal" (after fmi2Fatal: abandoned and re-instantiated).
     """
 
-    def __init__(self, name: str, archive: FmuArchive) -> None:
+    def __init__(self, name: str, archive: FmuArchive, *, debug_logging: bool = False,
+                 sink: Callable[[str], None] | None = None) -> None:
         self.name = name
+        self.debug_logging = debug_logging
         self.archive = archive
         self.interface = archive.interface
         self.env_id = next(_ENV_IDS)
         self.log: collections.deque[str] = collections.deque(maxlen=LOG_KEEP)
         _LOGS[self.env_id] = self.log
+        if sink is not None:
+            _SINKS[self.env_id] = sink
         self._callbacks = _make_callbacks(self.env_id)
         self.fmu: FMU2Slave | None = None
         self.component = c_void_p()
@@ -333,6 +347,8 @@ class Slave:
         self.set = {kind: dll[fn] for kind, fn in _SETTERS.items()}
         self.do_step = dll["fmi2DoStep"]
         self.state = "fresh"
+        if self.debug_logging:
+            self.check("fmi2SetDebugLogging", dll["fmi2SetDebugLogging"](self.component, c_int(1), c_size_t(0), None))
 
     def _raw(self, function: str) -> Callable[..., int]:
         assert self.fmu is not None
@@ -425,6 +441,7 @@ class Slave:
             self.fmu = None
             self.component = c_void_p()
             _LOGS.pop(self.env_id, None)
+            _SINKS.pop(self.env_id, None)
 
     def last_message(self) -> str:
         """The latest log message on one line, or a placeholder."""

@@ -20,6 +20,7 @@ import contextlib
 import ctypes
 import hashlib
 import math
+import os
 import sys
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
@@ -28,6 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
+from ..atomic import check_output_file
+from ..signals import describe as describe_signal
 from .errors import CosimError, CosimInterrupted, SystemError_
 from .fmu import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
 from .interrupts import sigint_watch
@@ -37,6 +40,8 @@ from .system import ALGORITHMS, Instance, System, group_parameter_overrides
 from .wiring import Wiring
 
 PROGRESS_EVERY = 1000  # macro steps between progress-bar updates
+PARTIAL = ".partial"  # a stopped run's rows go to <stem>.partial<suffix>, never over the requested file
+MEMORY_FRACTION = 0.5  # a run's log may take at most this share of the memory available now
 _STEP_TOLERANCE = 1e-9  # relative tolerance for "the step divides the horizon"
 
 ParameterOverrides = Mapping[str, Mapping[str, float | int | bool | str]]
@@ -84,6 +89,69 @@ def _check_log_every(log_every: Any) -> int:
     if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
         raise SystemError_(f"log_every must be an integer >= 1, got {log_every!r}")
     return log_every
+
+
+def partial_path(path: PathLike) -> Path:
+    """Where a stopped run's rows go instead of ``path``: ``sim.csv`` → ``sim.partial.csv``."""
+    p = Path(path)
+    return p.with_name(p.stem + PARTIAL + p.suffix)
+
+
+def check_outputs(system: System, csv: PathLike | None, npz: PathLike | None) -> None:
+    """Refuse (SystemError_, before any work) output paths that are folders or unwritable, the same file
+    twice, or one of the system's FMU files (``simulate x.fmu C.fmu --csv x.fmu`` would overwrite an input)."""
+    inputs = {Path(i.fmu).resolve(): i.name for i in system.instances if not isinstance(i.fmu, bytes)}
+    seen: dict[Path, str] = {}
+    for value, what in ((csv, "csv"), (npz, "npz")):
+        if value is None:
+            continue
+        try:
+            p = check_output_file(value, what)
+        except ValueError as exc:
+            raise SystemError_(str(exc)) from None
+        for target in (p, partial_path(p)):
+            r = target.resolve()
+            if r in inputs:
+                raise SystemError_(f"{what} {p}: is the FMU of instance {inputs[r]!r}, an input of this run; "
+                                   f"choose another output file")
+        if p.resolve() in seen:
+            raise SystemError_(f"{what} {p}: is also the {seen[p.resolve()]} file; give two different files")
+        seen[p.resolve()] = what
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available now (Linux: MemAvailable), or None if unknown."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} PiB"  # pragma: no cover
+
+
+def check_memory(rows: int, bytes_per_row: int, what: str, limit: int | None = None) -> int:
+    """Refuse (SystemError_) a log of ``rows`` rows of ``bytes_per_row`` bytes that would take more than
+    MEMORY_FRACTION of the memory available (``limit``: bytes, default from :func:`available_memory`)."""
+    need = rows * bytes_per_row
+    avail = available_memory() if limit is None else limit
+    if avail is not None and need > MEMORY_FRACTION * avail:
+        raise SystemError_(f"{what}: {rows:,} logged rows need about {_size(need)} of memory, "
+                           f"{_size(avail)} is available; log fewer rows (a larger log_every / --log-every) "
+                           f"or shorten the horizon")
+    return need
 
 
 # ----------------------------------------------------------------------------------
@@ -200,10 +268,13 @@ class Master:
         step: communication step h [s] (default: the system's step).
         start_time: t_0 [s] (default: the system's, else 0).
         algorithm: "gauss-seidel" (default) or "jacobi".
+        debug_logging: switch the FMUs' debug logging on (fmi2SetDebugLogging, all categories).
+        log_sink: called with every FMU log message as it arrives ("[LEVEL] instance: text"), e.g. to print it.
     """
 
     def __init__(self, system: System, *, step: float | None = None, start_time: float | None = None,
-                 algorithm: str | None = None) -> None:
+                 algorithm: str | None = None, debug_logging: bool = False, log_sink: Callable[[str], None] | None = None
+                 ) -> None:
         if not isinstance(system, System):
             raise SystemError_(f"expected a System, got {type(system).__name__}")
         self.system = system
@@ -223,7 +294,8 @@ class Master:
             self._schedule: Schedule = build_schedule(self.names, self.interfaces, self._links)
             self._defaults = [self._wiring.resolve_parameters(i, inst.parameters)
                               for i, inst in enumerate(system.instances)]
-            self._slaves = [Slave(inst.name, archive) for inst, archive in zip(system.instances, archives)]
+            self._slaves = [Slave(inst.name, archive, debug_logging=debug_logging, sink=log_sink)
+                            for inst, archive in zip(system.instances, archives)]
             for slave in self._slaves:
                 self._instantiate(slave)
         except BaseException:
@@ -275,6 +347,7 @@ class Master:
         parameters: ParameterOverrides | None = None,
         log_every: int = 1,
         log_inputs: Sequence[str] = (),
+        columns: Sequence[str] | None = None,
         csv: PathLike | None = None,
         npz: PathLike | None = None,
         progress: bool | None = None,
@@ -287,16 +360,19 @@ class Master:
                 e.g. ``{"plant": {"phi0": 0.3}}``.
             log_every: log every n-th communication point (the last one always).
             log_inputs: extra inputs to log, as "instance.variable".
-            csv, npz: files to write (atomically), also when the run stops early.
+            columns: log only these outputs/logged inputs ("instance.variable"; "time" always); None: all.
+            csv, npz: files to write atomically when the run completes; checked before the run starts.
             progress: tqdm bar on/off; None = only when stderr is a terminal.
 
         Raises:
-            SystemError_ (a ValueError) for invalid arguments; CosimError when an FMU
-            fails or the run is interrupted (partial result in ``err.result``; the
-            files are written with the rows logged so far).
+            SystemError_ (a ValueError) for invalid arguments, before any FMU call; CosimError when an FMU
+            fails or the run is interrupted (partial result in ``err.result``). A stopped run never replaces
+            ``csv``/``npz``: its rows go to :func:`partial_path` of each (``sim.partial.csv``), and the
+            error message says which file holds how many rows (``err.saved``: path → rows).
         """
         if self._closed:
             raise SystemError_("this Master is closed")
+        check_outputs(self.system, csv, npz)
         stop = stop_time if stop_time is not None else self.system.stop_time
         if stop is None:
             raise SystemError_("no stop_time given (argument or the system file's \"stop_time\")")
@@ -304,8 +380,11 @@ class Master:
         n_steps = count_steps(self.start_time, stop, self.step)
         every = _check_log_every(log_every)
         params = self._merge_parameters(parameters)
-        plan = self._build_plan(self._check_log_inputs(log_inputs))
-        recorder = Recorder(n_steps // every + 3, plan.real, plan.ints, plan.columns)
+        plan = self._build_plan(self._check_log_inputs(log_inputs), columns)
+        rows = n_steps // every + 3
+        check_memory(rows, 8 * (len(plan.real) + len(plan.columns) + 1) + 4 * len(plan.ints),
+                     f"a run of {n_steps:,} steps of {self.step:g} s")
+        recorder = Recorder(rows, plan.real, plan.ints, plan.columns)
         started = _time.perf_counter()
         error: CosimError | None = None
         with sigint_watch() as pressed:
@@ -316,7 +395,7 @@ class Master:
                 self._initialize(calls, plan, params, stop)
                 self._advance(calls, plan, recorder, n_steps, every, progress)
             except (_Stop, FmiCallFailed, KeyboardInterrupt) as exc:
-                error = self._describe_failure(exc, plan, recorder, interrupted=bool(pressed))
+                error = self._describe_failure(exc, plan, recorder, signals=list(pressed))
             finally:
                 for slave in self._slaves:
                     slave.terminate()
@@ -330,12 +409,24 @@ class Master:
             algorithm=self.algorithm,
             start_time=self.start_time,
             stop_time=stop,
+            unconnected=tuple(f"{self.names[i]}.{u}" for i, iface in enumerate(self.interfaces)
+                              for u in iface.inputs if not self._wiring.is_connected(i, u) and u not in params[i]),
         )
-        self._write(result, csv, npz)
-        if error is not None:
-            error.result = result
-            raise error
-        return result
+        if error is None:
+            self._write(result, csv, npz)
+            return result
+        saved = self._write(result, partial_path(csv) if csv is not None else None,
+                            partial_path(npz) if npz is not None else None)
+        error.saved = {str(p): len(result) for p in saved}
+        if saved:
+            kept = [str(f) for f in (csv, npz) if f is not None and Path(f).exists()]
+            note = (f"; {len(result)} row{'s' if len(result) != 1 else ''} so far in "
+                    + " and ".join(str(p) for p in saved)
+                    + (f" ({', '.join(kept)} left as {'it was' if len(kept) == 1 else 'they were'})" if kept else ""))
+            error.args = (error.args[0] + note,) + error.args[1:]
+            result.message = str(error)
+        error.result = result
+        raise error
 
     def close(self) -> None:
         """Free every instance, unload the libraries and delete the extracted FMUs."""
@@ -387,7 +478,7 @@ class Master:
 
     # -- plan -------------------------------------------------------------------------
 
-    def _build_plan(self, log_inputs: list[tuple[int, str]]) -> _Plan:
+    def _build_plan(self, log_inputs: list[tuple[int, str]], selected: Sequence[str] | None = None) -> _Plan:
         """Allocate value slots and lay out the call sequences of the chosen algorithm."""
         sched = self._schedule
         layout = _Layout()
@@ -416,7 +507,7 @@ class Master:
             real=real,
             ints=ints,
             tcur=c_double.from_buffer(real, 0),
-            columns=self._columns(layout, log_inputs),
+            columns=self._select(self._columns(layout, log_inputs), selected),
             init=nft_reads + exchange,
             reads=all_reads,
             once=once,
@@ -480,6 +571,27 @@ class Master:
                     buf, start = layout.out[(i, names[0])]
                     items.append(_Item(Op("read", i, kind, tuple(names)), buf, start))
         return items
+
+    @staticmethod
+    def _select(columns: list[tuple[str, str, int]], selected: Sequence[str] | None) -> list[tuple[str, str, int]]:
+        """The logged columns restricted to ``selected`` (in that order); unknown names are refused."""
+        if selected is None:
+            return columns
+        if isinstance(selected, str):
+            selected = (selected,)
+        by_name = {c[0]: c for c in columns}
+        chosen = []
+        for name in selected:
+            if name == "time":
+                continue
+            if name not in by_name:
+                names = [c[0] for c in columns]
+                shown = ", ".join(names[:12]) + (f", ... ({len(names)} in total)" if len(names) > 12 else "")
+                raise SystemError_(f"columns: {name!r} is not a logged output or logged input; available: {shown}")
+            if by_name[name] in chosen:
+                raise SystemError_(f"columns: {name} is listed twice")
+            chosen.append(by_name[name])
+        return chosen
 
     def _columns(self, layout: _Layout, log_inputs: list[tuple[int, str]]) -> list[tuple[str, str, int]]:
         columns = []
@@ -559,21 +671,24 @@ class Master:
     # -- failures -------------------------------------------------------------------
 
     def _describe_failure(self, exc: BaseException, plan: _Plan, recorder: Recorder, *,
-                          interrupted: bool = False) -> CosimError:
-        """The CosimError for a run stopped by ``exc``; ``interrupted``: a SIGINT arrived during the run, so
-        an FMU failure is the KeyboardInterrupt that its Python side caught (pythonfmu reports fmi2Fatal)."""
+                          signals: Sequence[int] = ()) -> CosimError:
+        """The CosimError for a run stopped by ``exc``; ``signals``: the SIGINT/SIGTERM that arrived during the
+        run, so an FMU failure is the KeyboardInterrupt that its Python side caught (pythonfmu reports
+        fmi2Fatal)."""
         t = plan.tcur.value
+        signum = signals[0] if signals else int(getattr(exc, "signum", 0) or 2)
+        how = describe_signal(signum)
         if isinstance(exc, KeyboardInterrupt):
-            return CosimInterrupted(f"interrupted at t={t:g} s: KeyboardInterrupt", instance=None, time=t,
-                                    status="KeyboardInterrupt")
-        if interrupted:
+            return CosimInterrupted(f"{how} at t={t:g} s", instance=None, time=t,
+                                    status="KeyboardInterrupt", signum=signum)
+        if signals:
             slave = exc.slave if isinstance(exc, FmiCallFailed) else self._slaves[exc.who[0]]
             slave.note_failure(exc.status)  # the instance did fail the call: re-instantiated next run
             if isinstance(exc, _Stop) and exc.phase == "step" and recorder.last_time() != t:
                 recorder.append()
-            return CosimInterrupted(f"interrupted at t={t:g} s: KeyboardInterrupt (inside {slave.name}, which "
+            return CosimInterrupted(f"{how} at t={t:g} s (inside {slave.name}, which "
                                     f"reported it as {status_name(exc.status)})", instance=slave.name, time=t,
-                                    status="KeyboardInterrupt", fmu_log=list(slave.log))
+                                    status="KeyboardInterrupt", fmu_log=list(slave.log), signum=signum)
         if isinstance(exc, FmiCallFailed):
             slave, function, status = exc.slave, exc.function, exc.status
         else:
@@ -592,11 +707,13 @@ class Master:
         return max(0, round((t - self.start_time) / self.step))
 
     @staticmethod
-    def _write(result: CosimResult, csv: PathLike | None, npz: PathLike | None) -> None:
+    def _write(result: CosimResult, csv: PathLike | None, npz: PathLike | None) -> list[Path]:
+        written = []
         if csv is not None:
-            write_csv(csv, result.data)
+            written.append(write_csv(csv, result.data))
         if npz is not None:
-            write_npz(npz, result.data, result.metadata())
+            written.append(write_npz(npz, result.data, result.metadata()))
+        return written
 
 
 # ----------------------------------------------------------------------------------
@@ -657,11 +774,19 @@ def simulate(
     parameters: ParameterOverrides | None = None,
     log_every: int = 1,
     log_inputs: Sequence[str] = (),
+    columns: Sequence[str] | None = None,
     csv: PathLike | None = None,
     npz: PathLike | None = None,
     progress: bool | None = None,
+    debug_logging: bool = False,
+    log_sink: Callable[[str], None] | None = None,
 ) -> CosimResult:
-    """Build a Master, run it once and close it; see :class:`Master` and :meth:`Master.run`."""
-    with Master(system, step=step, start_time=start_time, algorithm=algorithm) as master:
+    """Build a Master, run it once and close it; see :class:`Master` and :meth:`Master.run`.
+
+    The output paths are checked (:func:`check_outputs`) before any FMU is opened."""
+    if isinstance(system, System):
+        check_outputs(system, csv, npz)
+    with Master(system, step=step, start_time=start_time, algorithm=algorithm, debug_logging=debug_logging,
+                log_sink=log_sink) as master:
         return master.run(stop_time, parameters=parameters, log_every=log_every, log_inputs=log_inputs,
-                          csv=csv, npz=npz, progress=progress)
+                          columns=columns, csv=csv, npz=npz, progress=progress)

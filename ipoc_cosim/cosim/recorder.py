@@ -114,6 +114,7 @@ class CosimResult:
         wall_time: seconds spent in the run (initialization + stepping).
         step: communication step size h [s]; algorithm: "gauss-seidel" or "jacobi".
         start_time, stop_time: requested horizon [s].
+        unconnected: inputs ("instance.variable") neither connected nor set: they kept their start values.
     """
 
     data: np.ndarray
@@ -125,6 +126,7 @@ class CosimResult:
     algorithm: str
     start_time: float
     stop_time: float
+    unconnected: tuple[str, ...] = ()
 
     def __getitem__(self, name: str) -> np.ndarray:
         """Column ``name`` ("time" or "instance.variable"), shape (n_rows,)."""

@@ -1,0 +1,56 @@
+"""The process's signal policy: SIGTERM (a job scheduler, ``timeout``) is handled like Ctrl-C.
+
+Inside :func:`terminate_as_interrupt`, SIGTERM raises :class:`Terminated`, a KeyboardInterrupt, so every
+``except KeyboardInterrupt``/``finally`` that cleans up after Ctrl-C (rows so far written, extracted FMU
+folders removed) runs for SIGTERM too. :func:`exit_code` gives the shell's convention, 128 + signal number:
+130 for SIGINT, 143 for SIGTERM. Standard library only.
+"""
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+from typing import Any
+
+EXIT_SIGINT = 128 + signal.SIGINT    # 130
+EXIT_SIGTERM = 128 + signal.SIGTERM  # 143
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived (raised by the handler :func:`terminate_as_interrupt` installs)."""
+
+    signum = signal.SIGTERM
+
+
+def signal_of(exc: BaseException) -> int:
+    """The signal behind an interrupt: SIGTERM for :class:`Terminated` (or an exception carrying
+    ``signum``), else SIGINT."""
+    return int(getattr(exc, "signum", signal.SIGINT) or signal.SIGINT)
+
+
+def exit_code(exc: BaseException) -> int:
+    """128 + the signal number of an interrupt (130 Ctrl-C, 143 SIGTERM)."""
+    return 128 + signal_of(exc)
+
+
+def describe(signum: int) -> str:
+    """'interrupted (Ctrl-C)' or 'terminated (SIGTERM)'."""
+    return "terminated (SIGTERM)" if signum == signal.SIGTERM else "interrupted (Ctrl-C)"
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` while the block runs (main thread only; elsewhere a plain block)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
