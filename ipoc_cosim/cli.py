@@ -163,8 +163,8 @@ def _check_name(name: str) -> str:
 
 def cmd_design(args) -> int:
     from . import lmi
-    from .lqr import linearisation, lqr
-    from .paper import ALPHA, LAM
+    from .lqr import linearisation
+    from .paper import LAM
     from .params import PAPER
     from .ts_model import C_DEFAULT, TSModel, mismatch
 
@@ -178,16 +178,11 @@ def cmd_design(args) -> int:
     x0 = _floats(args.x0, 4, "--x0") if args.x0 is not None else PAPER.x0
     lam = None if args.no_lambda else (args.lam if args.lam is not None else LAM)
     solver = args.solver or "CLARABEL"
-    if args.theorem == "lqr":
-        design = lqr(model)
-    elif args.theorem == "1":
-        design = lmi.theorem1(model, solver=solver)
-    elif args.max_alpha:
-        design = lmi.max_alpha(model, lam=lam, x0=x0, mu=args.mu, region=bool(args.region),
-                               tol=args.tol if args.tol is not None else 1e-3, solver=solver)
-    else:
-        design = lmi.theorem2(model, alpha=args.alpha if args.alpha is not None else ALPHA, lam=lam, x0=x0,
-                              mu=args.mu, region=bool(args.region), solver=solver)
+    try:
+        design = _solve(args, model, x0, lam, solver)
+    except lmi.DesignError as exc:
+        exc.args = (f"{exc.args[0]}; {_relax_hint(args, lam)}",) + exc.args[1:]
+        raise
     if name is not None:
         design = dataclasses.replace(design, options={**design.options, "name": name})
     written = design.save(args.out) if args.out else None  # files first: stdout may be a pipe that closes
@@ -200,6 +195,43 @@ def cmd_design(args) -> int:
     if written is not None:
         print(f"wrote {written}")
     return 0
+
+
+def _relax_hint(args, lam) -> str:
+    """What to relax when a design is infeasible."""
+    if args.theorem == "1":
+        return ("Theorem 1 has no bound to relax: check the plant (--m0 --m1 --l --g) or try --theorem 2 "
+                "or --theorem lqr")
+    tips = []
+    if not args.max_alpha:
+        tips.append("a smaller --alpha (or --max-alpha to find the largest feasible)")
+    if lam is not None:
+        tips.append("a larger --lam or --no-lambda")
+    if args.mu is not None:
+        tips.append("a larger --mu")
+    if args.region:
+        tips.append("drop --region")
+    if args.x0 is not None:
+        tips.append("an --x0 nearer the origin")
+    return "relax a bound: " + "; ".join(tips) if tips else "check the plant (--m0 --m1 --l --g)"
+
+
+def _solve(args, model, x0, lam, solver):
+    from . import lmi
+    from .lqr import lqr
+    from .paper import ALPHA
+
+    if args.theorem == "lqr":
+        design = lqr(model)
+    elif args.theorem == "1":
+        design = lmi.theorem1(model, solver=solver)
+    elif args.max_alpha:
+        design = lmi.max_alpha(model, lam=lam, x0=x0, mu=args.mu, region=bool(args.region),
+                               tol=args.tol if args.tol is not None else 1e-3, solver=solver)
+    else:
+        design = lmi.theorem2(model, alpha=args.alpha if args.alpha is not None else ALPHA, lam=lam, x0=x0,
+                              mu=args.mu, region=bool(args.region), solver=solver)
+    return design
 
 
 def cmd_build(args) -> int:
@@ -347,9 +379,16 @@ def cmd_run(args) -> int:
     from .experiment import format_table, run_paper
 
     check_output_dir(args.out, "--out")  # run_paper checks the horizon before any design work
+    report = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     summary = run_paper(args.out, variant=args.model or "exact", stop_time=args.stop, step=args.step,
-                        algorithm=args.algorithm, params=_params(args), progress=None if not args.quiet else False)
+                        algorithm=args.algorithm, params=_params(args), progress=None if not args.quiet else False,
+                        report=report)
     print(format_table(summary))
+    for name, d in summary["designs"].items():
+        if d.get("status") not in (None, "completed"):
+            print(f"ipoc-cosim run: {name}: {d['status_message']}", file=sys.stderr)
+    if any(d.get("status") == "diverged" for d in summary["designs"].values()):
+        return EXIT_DIVERGED
     print(f"\nwrote {args.out}/: " + ", ".join([f"{n}.csv" for n in summary["designs"]] + ["summary.json"]
                                              + summary["figures"]))
     return 0
@@ -373,7 +412,7 @@ def cmd_validate(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from .plots import FIGURES, plot_runs, read_csv_columns
+    from .plots import FIGURES, missing_signals, plot_runs, read_csv_columns
 
     check_output_dir(args.out, "--out")
     signals = [key for _, key, _, _ in FIGURES]
@@ -385,9 +424,24 @@ def cmd_plot(args) -> int:
         runs[name] = read_csv_columns(f)
         if not any(k in runs[name] for k in signals):
             raise UsageError(f"{f} has none of the plotted columns {', '.join(signals)}")
+        missing = missing_signals(runs[name])
+        if missing:
+            figs = [fig for fig, key, _, _ in FIGURES if key in missing]
+            raise UsageError(f"{f} lacks the column{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+                             f"({', '.join(figs)} would be blank); plot needs {', '.join(signals)} "
+                             f"(as 'x_d' or 'instance.x_d'; simulate logs controller.u)")
     for p in plot_runs(runs, args.out):
         print(f"wrote {p}")
     return 0
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ipoc-cosim")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
 
 
 # ---- parser ----------------------------------------------------------------------------------------
@@ -395,6 +449,7 @@ def cmd_plot(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = CliParser(prog="ipoc-cosim", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks (also accepted after the command)")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="command")
 
     d = sub.add_parser("design", help="LMI design (Theorem 1 / 2) or the LQR baseline → Design JSON")
@@ -457,7 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.set_defaults(func=cmd_validate)
 
     pl = sub.add_parser("plot", help="CSV log(s) → figures 2–6 (names from the file stems)")
-    pl.add_argument("csv", nargs="+")
+    pl.add_argument("csv", nargs="+", help="result CSV (simulate's, fmpy's) or simulate's .npz")
     pl.add_argument("--out", "-o", default="results", help="output folder (default results)")
     pl.set_defaults(func=cmd_plot)
 

@@ -8,15 +8,18 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
+import tempfile
 import time
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from . import reference
 from .atomic import atomic_write_text, check_output_dir
-from .closed_loop import PLANT, closed_loop_system, trajectory_columns, x0_parameters
+from .closed_loop import PLANT, assess, closed_loop_system, trajectory_columns, x0_parameters
 from .cosim import count_steps, simulate
 from .design import Design
 from .fmu_build import build_all
@@ -57,32 +60,105 @@ def check_horizon(stop_time: float, step: float) -> int:
 
 def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_time: float = 20.0,
               step: float = 1e-3, algorithm: str = "gauss-seidel", params: Params | None = None,
-              designs: Mapping[str, Design] | None = None, progress: bool | None = None) -> dict[str, Any]:
+              designs: Mapping[str, Design] | None = None, progress: bool | None = None,
+              report: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the paper's experiment end to end; returns the summary written to ``out_dir/summary.json``.
 
     The algorithm, the horizon (:func:`check_horizon`) and ``out_dir`` are checked before any design work.
+    The run writes into a temporary folder beside ``out_dir`` and moves its files in only when it has
+    finished, so ``out_dir`` always holds one run's results: a failed or interrupted run leaves it as it was
+    and its own files (partial logs ``<design>.partial.csv``) in ``<out_dir>.partial/``, which the error
+    message names. ``report`` gets one line per phase (design, build, each co-simulation, figures).
     """
     if algorithm not in ALGORITHM_SEMANTICS:
         raise ValueError(f"algorithm must be one of {', '.join(ALGORITHM_SEMANTICS)}, got {algorithm!r}")
     check_horizon(stop_time, step)
     out = check_output_dir(out_dir, "out_dir")
-    out.mkdir(parents=True, exist_ok=True)
+    parent = out.parent if str(out.parent) else Path(".")
+    parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{out.name}.run-", dir=parent))
+    try:
+        summary = _run_into(work, variant, stop_time, step, algorithm, params, designs, progress,
+                            report or (lambda line: None))
+    except BaseException as exc:
+        partial = parent / f"{out.name}.partial"
+        shutil.rmtree(partial, ignore_errors=True)
+        try:
+            os.replace(work, partial)
+            where = f"this run's files are in {partial}/"
+        except OSError:
+            shutil.rmtree(work, ignore_errors=True)
+            where = "this run's files were removed"
+        first = str(exc.args[0]) if exc.args else ""
+        if not first and isinstance(exc, KeyboardInterrupt):
+            from .signals import describe, signal_of
+            first = describe(signal_of(exc))
+        if isinstance(first, str) and (first or isinstance(exc, Exception)):
+            note = f"{out}/ left as it was" if out.exists() else f"{out}/ not created"
+            exc.args = (f"{first.replace(str(work), str(partial))}; {note}, {where}",) + tuple(exc.args[1:])
+        raise
+    _move_in(work, out)
+    return summary
+
+
+def _move_in(work: Path, out: Path) -> None:
+    """Replace ``out``'s previous run (the files its summary.json lists) by the finished run in ``work``;
+    other files in ``out`` are left alone. summary.json goes first (out) and last (in)."""
+    if not out.exists():
+        os.replace(work, out)
+        return
+    old: set[str] = set()
+    try:
+        prev = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+        old = {d.get("csv", "") for d in prev.get("designs", {}).values()} | set(prev.get("figures", [])) | {"fmu"}
+    except (OSError, ValueError, AttributeError):
+        pass
+    (out / "summary.json").unlink(missing_ok=True)
+    new = {p.name for p in work.iterdir()} - {"summary.json"}
+    for name in sorted((old | new) - {""}):
+        target = out / name
+        if target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        elif target.exists() or target.is_symlink():
+            target.unlink()
+        if name in new:
+            os.replace(work / name, target)
+    os.replace(work / "summary.json", out / "summary.json")
+    shutil.rmtree(work, ignore_errors=True)
+
+
+def _run_into(out: Path, variant: str, stop_time: float, step: float, algorithm: str, params: Params | None,
+              designs: Mapping[str, Design] | None, progress: bool | None,
+              report: Callable[[str], None]) -> dict[str, Any]:
     t0 = time.perf_counter()
+    if designs is None:
+        report("run: designing theorem1, theorem2 (LMIs) and the LQR baseline ...")
     designs = dict(designs) if designs is not None else paper_designs(variant, params=params)
     t_design = time.perf_counter() - t0
+    report(f"run: designs done in {t_design:.1f} s; building {len(designs) + 1} FMUs ...")
     fmus = build_all(out / "fmu", designs)
     t_build = time.perf_counter() - t0 - t_design
+    report(f"run: FMUs built in {t_build:.1f} s")
     plant_params = params or PAPER.params
     runs: dict[str, dict[str, np.ndarray]] = {}
     summary: dict[str, Any] = {"variant": variant, "g": plant_params.g, "stop_time": stop_time, "step": step,
                                "algorithm": algorithm, "x0": list(PAPER.x0), "designs": {}}
-    for name, design in designs.items():
+    for k, (name, design) in enumerate(designs.items(), start=1):
+        report(f"run: co-simulating {name} ({k}/{len(designs)}, {count_steps(0.0, stop_time, step):,} steps) ...")
         system = closed_loop_system(fmus["plant"], fmus[name], x0_parameters(PAPER.x0))
-        result = simulate(system, stop_time=stop_time, step=step, algorithm=algorithm,
-                          log_inputs=(f"{PLANT}.u",), csv=out / f"{name}.csv", progress=progress)
+        try:
+            result = simulate(system, stop_time=stop_time, step=step, algorithm=algorithm,
+                              log_inputs=(f"{PLANT}.u",), csv=out / f"{name}.csv", progress=progress,
+                              progress_label=f"co-simulation {name}")
+        except BaseException as exc:
+            if exc.args and isinstance(exc.args[0], str):
+                exc.args = (f"design {name}: {exc.args[0]}",) + tuple(exc.args[1:])
+            raise
+        result = assess(result)
         cols = trajectory_columns(result.data)
         runs[name] = cols
         sem = ALGORITHM_SEMANTICS[algorithm]
+        report(f"run: {name} {result.status}; reference solutions ...")
         refs = {"sampled_rk4": reference.sampled(plant_params, design, PAPER.x0, stop_time, step, semantics=sem),
                 "sampled_solve_ivp": reference.sampled(plant_params, design, PAPER.x0, stop_time, step,
                                                        semantics=sem, integrator="solve_ivp"),
@@ -91,6 +167,7 @@ def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_ti
         phi_ext, dphi_ext, inside = design.level_set_extent(PAPER.x0)
         summary["designs"][name] = {
             "theorem": design.theorem, "alpha": design.alpha, "lambda": design.lam,
+            "status": result.status, "status_message": result.message,
             "level_set_through_x0": {"phi_max": phi_ext, "dphi_max": dphi_ext, "inside_box": inside},
             "certificate_min_margin": design.certificate.min_margin,
             "metrics": {k: (_finite(v) if isinstance(v, float) else v) for k, v in m.as_dict().items()},
@@ -100,6 +177,7 @@ def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_ti
             "csv": f"{name}.csv", "fmu": str(Path(fmus[name]).relative_to(out)),
             "cosim_wall_time": result.wall_time, "macro_steps": result.steps,
         }
+    report("run: figures ...")
     figures = plot_runs(runs, out, title_suffix=f" ({variant} T–S model, g = {plant_params.g:g} m/s²)")
     summary["figures"] = [p.name for p in figures]
     summary["times"] = {"design": t_design, "build": t_build, "total": time.perf_counter() - t0}

@@ -22,43 +22,81 @@ COLOURS = {"theorem1": "tab:blue", "theorem2": "tab:red", "lqr": "0.55"}
 LABELS = {"theorem1": "Theorem 1", "theorem2": "Theorem 2", "lqr": "LQR baseline"}
 
 
-def read_csv_columns(path: "str | Path") -> dict[str, np.ndarray]:
-    """A CSV in the FMI cross-check format → column name → array; names shortened to the variable part.
+_BOOLEANS = {"true": 1.0, "false": 0.0}
 
-    Raises ValueError (one line naming the file) for a missing, non-text, ragged, non-numeric or data-less CSV.
+
+def _cell(text: str) -> float:
+    t = text.strip()
+    low = t.lower()
+    return _BOOLEANS[low] if low in _BOOLEANS else float(t)
+
+
+def read_csv_columns(path: "str | Path") -> dict[str, np.ndarray]:
+    """A result file → column name → array; names also shortened to the variable part ("plant.phi" → "phi").
+
+    Reads the CSV the master writes (FMI cross-check format), fmpy's result CSV (booleans ``True``/``False``
+    read as 1/0) and the ``.npz`` that ``simulate --npz`` writes. Raises ValueError (one line naming the file)
+    for a missing, non-text, ragged, non-numeric or data-less file.
     """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"CSV file not found: {path}")
+    if path.suffix.lower() == ".npz":
+        return _npz_columns(path)
     try:
         with path.open(newline="", encoding="utf-8") as f:
             reader = csv.reader(f)
             rows = [(reader.line_num, row) for row in reader if row]
     except (UnicodeDecodeError, csv.Error) as exc:
         raise ValueError(f"{path} is not a readable CSV text file: {exc}") from None
-    if not rows or rows[0][1][0] != "time":
+    if not rows or rows[0][1][0].strip() != "time":
         raise ValueError(f"{path} is not a result CSV (the first column must be 'time')")
-    header, body = rows[0][1], rows[1:]
+    header, body = [h.strip() for h in rows[0][1]], rows[1:]
     if not body:
         raise ValueError(f"{path} has a header but no data rows")
+    values = []
     for line, row in body:
         if len(row) != len(header):
             raise ValueError(f"{path} line {line}: {len(row)} field(s), the header has {len(header)}")
+        parsed = []
+        for name, text in zip(header, row):
+            try:
+                parsed.append(_cell(text))
+            except ValueError:
+                raise ValueError(f"{path} line {line}, column {name!r}: not a number: {text!r}") from None
+        values.append(parsed)
+    data = np.array(values, dtype=float)
+    return _with_short_names({name: data[:, i] for i, name in enumerate(header)})
+
+
+def _npz_columns(path: Path) -> dict[str, np.ndarray]:
+    import zipfile
+
     try:
-        data = np.array([row for _, row in body], dtype=float)
-    except ValueError:
-        for line, row in body:
-            for name, text in zip(header, row):
-                try:
-                    float(text)
-                except ValueError:
-                    raise ValueError(f"{path} line {line}, column {name!r}: not a number: {text!r}") from None
-        raise
-    cols: dict[str, np.ndarray] = {}
-    for i, name in enumerate(header):
-        cols[name] = data[:, i]
-        cols.setdefault(name.rsplit(".", 1)[-1], data[:, i])
-    return cols
+        with np.load(path, allow_pickle=False) as archive:
+            if "data" not in archive.files:
+                raise ValueError(f"{path} is not a result .npz (no 'data' array; written by simulate --npz)")
+            data = archive["data"]
+    except (OSError, zipfile.BadZipFile, EOFError) as exc:
+        raise ValueError(f"{path} is not a readable .npz file: {exc}") from None
+    names = data.dtype.names or ()
+    if "time" not in names:
+        raise ValueError(f"{path} is not a result .npz (its data has no 'time' column)")
+    if data.shape[0] == 0:
+        raise ValueError(f"{path} has no data rows")
+    return _with_short_names({n: np.asarray(data[n], dtype=float) for n in names})
+
+
+def _with_short_names(cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    out = dict(cols)
+    for name, col in cols.items():
+        out.setdefault(name.rsplit(".", 1)[-1], col)
+    return out
+
+
+def missing_signals(cols: Mapping[str, np.ndarray]) -> list[str]:
+    """The plotted signals (x_d, dx_d, phi, dphi, u) a run lacks."""
+    return [key for _, key, _, _ in FIGURES if key not in cols]
 
 
 def plot_runs(runs: Mapping[str, Mapping[str, np.ndarray]], out_dir: "str | Path",

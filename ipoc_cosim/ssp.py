@@ -42,6 +42,7 @@ from .cosim.fmu import ModelInterface
 from .cosim.ssp import (MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE, SSD_NAME,
                         validate_ssd, validate_ssv)
 from .cosim.system import ALGORITHMS, Instance, ParameterValue, System, group_parameter_overrides
+from .cosim.schedule import build_schedule
 from .cosim.wiring import Wiring
 
 __all__ = ["OSP_FILE", "export_ssp", "export_osp", "resolve_system", "validate_osp"]
@@ -110,8 +111,10 @@ def _members(system: System, parameters: ParameterOverrides | None) -> list[_Mem
         used[file_name] = data
         found.append((inst, data, file_name, md))
     # the master's own checks (a Master builds the same Wiring), so an export refuses what simulate refuses
-    wiring = Wiring([inst.name for inst in system.instances],
-                    [ModelInterface.from_model_description(md) for *_, md in found], system.connections)
+    interfaces = [ModelInterface.from_model_description(md) for *_, md in found]
+    wiring = Wiring([inst.name for inst in system.instances], interfaces, system.connections)
+    # ... and the master's exchange order: an algebraic loop, which simulate refuses, is refused before writing
+    build_schedule([inst.name for inst in system.instances], interfaces, wiring.links)
     members = []
     for i, (inst, data, file_name, md) in enumerate(found):
         values: dict[str, ParameterValue] = {}

@@ -351,6 +351,7 @@ class Master:
         csv: PathLike | None = None,
         npz: PathLike | None = None,
         progress: bool | None = None,
+        progress_label: str = "co-simulation",
     ) -> CosimResult:
         """Simulate from start_time to ``stop_time`` [s] and return the logged result.
 
@@ -362,7 +363,7 @@ class Master:
             log_inputs: extra inputs to log, as "instance.variable".
             columns: log only these outputs/logged inputs ("instance.variable"; "time" always); None: all.
             csv, npz: files to write atomically when the run completes; checked before the run starts.
-            progress: tqdm bar on/off; None = only when stderr is a terminal.
+            progress: tqdm bar on/off; None = only when stderr is a terminal; progress_label: its label.
 
         Raises:
             SystemError_ (a ValueError) for invalid arguments, before any FMU call; CosimError when an FMU
@@ -393,7 +394,7 @@ class Master:
                     slave.prepare()
                 calls = self._bind(plan)
                 self._initialize(calls, plan, params, stop)
-                self._advance(calls, plan, recorder, n_steps, every, progress)
+                self._advance(calls, plan, recorder, n_steps, every, progress, progress_label)
             except (_Stop, FmiCallFailed, KeyboardInterrupt) as exc:
                 error = self._describe_failure(exc, plan, recorder, signals=list(pressed))
             finally:
@@ -649,9 +650,9 @@ class Master:
         _execute(calls.once, "init")
 
     def _advance(self, calls: _Calls, plan: _Plan, recorder: Recorder, n_steps: int, every: int,
-                 progress: bool | None) -> None:
+                 progress: bool | None, label: str = "co-simulation") -> None:
         """Communication points 0..N: the loop in chunks (progress updates), then the last exchange and row."""
-        bar = _progress_bar(n_steps, progress)
+        bar = _progress_bar(n_steps, progress, label)
         try:
             k = 0
             while k < n_steps:
@@ -750,14 +751,14 @@ def _steps(calls: _Calls, tcur: c_double, recorder: Recorder, t0: float, h: floa
                 raise _Stop(who, status, "post")
 
 
-def _progress_bar(total: int, progress: bool | None) -> Any:
+def _progress_bar(total: int, progress: bool | None, label: str = "co-simulation") -> Any:
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
     if not progress:
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="step", desc="co-simulation", leave=False, mininterval=0.5)
+    return tqdm(total=total, unit="step", desc=label, leave=False, mininterval=0.5)
 
 
 # ----------------------------------------------------------------------------------
@@ -778,6 +779,7 @@ def simulate(
     csv: PathLike | None = None,
     npz: PathLike | None = None,
     progress: bool | None = None,
+    progress_label: str = "co-simulation",
     debug_logging: bool = False,
     log_sink: Callable[[str], None] | None = None,
 ) -> CosimResult:
@@ -789,4 +791,4 @@ def simulate(
     with Master(system, step=step, start_time=start_time, algorithm=algorithm, debug_logging=debug_logging,
                 log_sink=log_sink) as master:
         return master.run(stop_time, parameters=parameters, log_every=log_every, log_inputs=log_inputs,
-                          columns=columns, csv=csv, npz=npz, progress=progress)
+                          columns=columns, csv=csv, npz=npz, progress=progress, progress_label=progress_label)
