@@ -424,6 +424,7 @@ def cmd_plot(args) -> int:
         runs[name] = read_csv_columns(f)
         if not any(k in runs[name] for k in signals):
             raise UsageError(f"{f} has none of the plotted columns {', '.join(signals)}")
+    for f, name in zip(args.csv, runs):
         missing = missing_signals(runs[name])
         if missing:
             figs = [fig for fig, key, _, _ in FIGURES if key in missing]

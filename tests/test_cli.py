@@ -78,7 +78,7 @@ def test_design_infeasible_is_failure_not_usage(capsys):
 @pytest.mark.parametrize("argv, needle", [
     (["design", "--g", "-1"], "g must be > 0"),
     (["design", "--x0", "0,0,1.4,0"], "modelling box"),
-    (["design", "--C", "1,0,0"], "C needs 4 numbers"),
+    (["design", "--C", "1,0,0"], "needs 4 comma-separated numbers"),
     (["design", "--alpha", "-1"], "alpha must be"),
 ])
 def test_design_bad_input(argv, needle, capsys):

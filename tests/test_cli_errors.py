@@ -30,7 +30,7 @@ def bad(capsys, *argv: str) -> str:
 
 @pytest.mark.parametrize("argv, needle", [
     (["design", "--theorem", "3"], "invalid choice: '3'"),
-    (["design", "--alpha", "fast"], "invalid float value: 'fast'"),
+    (["design", "--alpha", "fast"], "must be a number such as 0.5, -1e-3, pi, pi/6 or 2*pi, got 'fast'"),
     (["design", "--alpha", "0.5", "--max-alpha"], "not allowed with argument --alpha"),
     (["design", "--lam", "3", "--no-lambda"], "not allowed with argument --lam"),
     (["design", "--frobnicate"], "unrecognized arguments: --frobnicate"),
@@ -38,7 +38,7 @@ def bad(capsys, *argv: str) -> str:
     (["simulate"], "the following arguments are required: files"),
     (["simulate", "a.fmu", "b.fmu", "--log-every", "1.5"], "invalid int value: '1.5'"),
     (["simulate", "a.fmu", "b.fmu", "--algorithm", "euler"], "invalid choice: 'euler'"),
-    (["run", "--step", "1ms"], "invalid float value: '1ms'"),
+    (["run", "--step", "1ms"], "must be a number such as 0.5, -1e-3, pi, pi/6 or 2*pi, got '1ms'"),
     (["run", "--stop"], "expected one argument"),
     (["validate"], "the following arguments are required: fmus"),
     (["plot"], "the following arguments are required: csv"),
@@ -122,7 +122,7 @@ def test_build_refuses(tmp_path, capsys, designs):
         (["--design", str(d1), "--g", "3", "-o", out], "--g chooses the paper designs"),
         (["--design", str(d1), "--model", "paper", "--m0", "2", "-o", out], "--model, --m0 choose the paper designs"),
         (["--design", str(tmp_path / "missing.json"), "-o", out], "design file not found"),
-        (["--design", str(not_design), "-o", out], f"--design {not_design}: not an ipoc-cosim design"),
+        (["--design", str(not_design), "-o", out], f"{not_design}: not an ipoc-cosim design"),
         (["--design", str(d1), "--design", str(d1_again), "-o", out], "the file stem 'one' is used twice"),
         (["--design", str(plant), "-o", out], "is reserved for the plant FMU"),
         (["--design", str(d1), "--design", str(d2), "-o", out], "would both build PdcTheorem2.fmu"),
@@ -147,7 +147,7 @@ def no_design_work(monkeypatch):
     (["--step", "0.003", "--stop", "1"], "step 0.003 s does not divide the horizon [0, 1] s"),
     (["--step", "0"], "step must be a finite number > 0 s"),
     (["--step=-1e-3"], "step must be a finite number > 0 s"),
-    (["--stop", "nan"], "stop_time must be a finite number of seconds"),
+    (["--stop", "nan"], "must be a number such as 0.5, -1e-3, pi, pi/6 or 2*pi, got 'nan'"),
     (["--stop", "0"], "must be greater than start_time"),
 ])
 def test_run_checks_the_horizon_before_designing(argv, needle, tmp_path, capsys, no_design_work):
@@ -235,7 +235,7 @@ def test_simulate_x0_needs_a_plant_instance(tmp_path, capsys, built_fmus):
     system.write_text(json.dumps({"instances": [{"name": "pendulum", "fmu": str(built_fmus["plant"])}]}))
     err = bad(capsys, "simulate", str(system), "--x0", "0,0,0.2,0", "--csv", str(tmp_path / "o.csv"), "--quiet")
     assert "--x0 sets the initial state of an instance named 'plant'" in err and "instances: pendulum" in err
-    assert "--x0 needs 4 numbers" in bad(capsys, "simulate", str(system), "--x0", "0,0.2", "--quiet")
+    assert "--x0 needs 4 comma-separated numbers" in bad(capsys, "simulate", str(system), "--x0", "0,0.2", "--quiet")
     assert not (tmp_path / "o.csv").exists()
 
 

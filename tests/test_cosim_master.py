@@ -256,9 +256,9 @@ def fault_system(fmus, mode: int, fail_time: float = 0.5) -> System:
 
 
 def test_discard_stops_with_partial_result_and_files(fmus, tmp_path):
-    csv_path, npz_path = tmp_path / "f.csv", tmp_path / "f.npz"
+    csv_path, npz_path = tmp_path / "f.partial.csv", tmp_path / "f.partial.npz"  # where a stopped run's rows go
     with pytest.raises(CosimError) as info:
-        simulate(fault_system(fmus, mode=0), stop_time=1.0, step=0.1, csv=csv_path, npz=npz_path)
+        simulate(fault_system(fmus, mode=0), stop_time=1.0, step=0.1, csv=tmp_path / "f.csv", npz=tmp_path / "f.npz")
     err = info.value
     assert err.instance == "fault"
     assert err.time == pytest.approx(0.5)
@@ -302,11 +302,11 @@ def test_failure_during_initialization_then_reset(fmus, tmp_path, monkeypatch):
             self.check("fmi2ExitInitializationMode", 3)
         original(self)
 
-    csv_path = tmp_path / "init.csv"
+    csv_path = tmp_path / "init.partial.csv"
     with Master(closed_loop(fmus), step=0.01) as master:
         monkeypatch.setattr(fmu_module.Slave, "exit_initialization_mode", failing)
         with pytest.raises(CosimError, match=r"^ctrl failed at t=0 s: fmi2ExitInitializationMode returned fmi2Error"):
-            master.run(0.1, csv=csv_path)
+            master.run(0.1, csv=tmp_path / "init.csv")
         assert csv_path.read_text().splitlines() == ['"time","plant.x","plant.count","plant.positive","ctrl.y"']
         monkeypatch.setattr(fmu_module.Slave, "exit_initialization_mode", original)
         np.testing.assert_array_equal(master.run(0.1).data, simulate(closed_loop(fmus), 0.1, step=0.01).data)
@@ -320,10 +320,12 @@ def test_keyboard_interrupt_keeps_rows(fmus, tmp_path, monkeypatch):
         def close(self):
             pass
 
-    monkeypatch.setattr(master_module, "_progress_bar", lambda total, progress: InterruptingBar())
-    csv_path = tmp_path / "i.csv"
+    monkeypatch.setattr(master_module, "_progress_bar", lambda total, progress, label="": InterruptingBar())
+    csv_path = tmp_path / "i.partial.csv"  # a stopped run's rows never replace the requested file
     with pytest.raises(CosimInterrupted) as info:
-        simulate(closed_loop(fmus), stop_time=3.0, step=1e-3, csv=csv_path)
+        simulate(closed_loop(fmus), stop_time=3.0, step=1e-3, csv=tmp_path / "i.csv")
+    assert not (tmp_path / "i.csv").exists()
+    assert info.value.saved == {str(csv_path): master_module.PROGRESS_EVERY}
     assert isinstance(info.value, KeyboardInterrupt) and isinstance(info.value, CosimError)
     assert info.value.result.status == "stopped"
     assert info.value.result.steps == master_module.PROGRESS_EVERY

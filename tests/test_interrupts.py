@@ -42,7 +42,7 @@ def test_ctrl_c_inside_an_fmu_is_an_interrupt(built_fmus, monkeypatch):
             master.run(1.0, progress=False)
         err = info.value
         assert err.instance == "controller" and err.status == "KeyboardInterrupt"
-        assert "KeyboardInterrupt" in str(err) and "fmi2Fatal" in str(err)
+        assert str(err).startswith("interrupted (Ctrl-C) at t=") and "fmi2Fatal" in str(err)
         assert err.result.status == "stopped" and 45 <= len(err.result.data) <= 51   # rows before the press
         monkeypatch.undo()
         again = master.run(0.2, progress=False)               # the failed instance is replaced

@@ -85,7 +85,7 @@ def _dispatch_log(env: int | None, instance: bytes | None, status: int, category
     log.append(line)
     sink = _SINKS.get(env)
     if sink is not None:
-        sink(f"[{level}] {(instance or b'').decode('utf-8', 'replace')}: {cat + ': ' if cat else ''}{text}")
+        sink(_one_line(f"[{level}] {(instance or b'').decode('utf-8', 'replace')}: {cat + ': ' if cat else ''}{text}"))
 
 
 _LOGGER_FUNC = fmi2CallbackLoggerTYPE(_dispatch_log)

@@ -236,6 +236,11 @@ class _Stop(Exception):
         self.phase = phase
 
 
+def _ordered(chosen: list[tuple[str, str, int]], logged_inputs: Sequence[str]) -> list[tuple[str, str, int]]:
+    """Selected outputs first, then the logged inputs (as the unselected log has them)."""
+    return [c for c in chosen if c[0] not in logged_inputs] + [c for c in chosen if c[0] in logged_inputs]
+
+
 def _copier(buffer: ctypes.Array, pairs: tuple[tuple[int, int], ...]) -> Callable[[], int]:
     """A call that copies source slots into dedicated input slots (status 0)."""
 
@@ -508,7 +513,8 @@ class Master:
             real=real,
             ints=ints,
             tcur=c_double.from_buffer(real, 0),
-            columns=self._select(self._columns(layout, log_inputs), selected),
+            columns=self._select(self._columns(layout, log_inputs), selected,
+                                 [f"{self.names[i]}.{name}" for i, name in log_inputs]),
             init=nft_reads + exchange,
             reads=all_reads,
             once=once,
@@ -574,14 +580,16 @@ class Master:
         return items
 
     @staticmethod
-    def _select(columns: list[tuple[str, str, int]], selected: Sequence[str] | None) -> list[tuple[str, str, int]]:
-        """The logged columns restricted to ``selected`` (in that order); unknown names are refused."""
+    def _select(columns: list[tuple[str, str, int]], selected: Sequence[str] | None,
+                logged_inputs: Sequence[str] = ()) -> list[tuple[str, str, int]]:
+        """The logged columns restricted to ``selected`` (in that order) plus the logged inputs; unknown names
+        are refused."""
         if selected is None:
             return columns
         if isinstance(selected, str):
             selected = (selected,)
         by_name = {c[0]: c for c in columns}
-        chosen = []
+        chosen = [c for c in columns if c[0] in logged_inputs and c[0] not in selected]
         for name in selected:
             if name == "time":
                 continue
@@ -592,7 +600,7 @@ class Master:
             if by_name[name] in chosen:
                 raise SystemError_(f"columns: {name} is listed twice")
             chosen.append(by_name[name])
-        return chosen
+        return _ordered(chosen, logged_inputs)
 
     def _columns(self, layout: _Layout, log_inputs: list[tuple[int, str]]) -> list[tuple[str, str, int]]:
         columns = []
