@@ -7,6 +7,7 @@ import io
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -151,7 +152,7 @@ CASES = {"sign-flipped K": "the certificate does not hold for these gains",
 @pytest.mark.parametrize("how", CASES)
 def test_contradicting_design_is_refused_by_load_and_build(how, designs, tmp_path, capsys):
     p = _tampered(designs, tmp_path, how)
-    with pytest.raises(ValueError, match=CASES[how]):
+    with pytest.raises(ValueError, match=re.escape(CASES[how])):
         Design.load(p)
     code, _, err = run_cli(capsys, "build", "--design", p, "-o", tmp_path / "fmu")
     assert code == 2 and CASES[how] in one_line(err)
