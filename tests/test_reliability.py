@@ -566,3 +566,37 @@ def test_failed_run_leaves_the_old_results_folder(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stop_time"] == 0.5 and (out / "mine.txt").exists()
     assert len((out / "theorem1.csv").read_text().splitlines()) == 502
+
+
+def _with_constants(src: Path, dest: Path, names: tuple[str, ...]) -> Path:
+    """A copy of a controller FMU whose informational ``names`` are constants (causality local), as
+    fmu-core's FMUs declare them."""
+    import re as _re
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                text = data.decode("utf-8")
+                for name in names:
+                    text = _re.sub(rf'(<ScalarVariable name="{name}"[^>]*?)causality="parameter" '
+                                   rf'variability="fixed" initial="exact"',
+                                   r'\1causality="local" variability="constant" initial="exact"', text)
+                data = text.encode("utf-8")
+            zout.writestr(info, data)
+    return dest
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("assignment, name, causality", [("controller.alpha=5", "alpha", "a local (constant)"),
+                                                          ("controller.region=1", "region", "a local (constant)")])
+def test_informational_constants_cannot_be_set(built_fmus, tmp_path, capsys, assignment, name, causality):
+    C = _with_constants(built_fmus["theorem2"], tmp_path / "PdcTheorem2.fmu", ("alpha", "lambda", "region"))
+    code, _, err = run_cli(capsys, "simulate", built_fmus["plant"], C, "--set", assignment, "--stop", "0.01",
+                           "--csv", tmp_path / "x.csv", "--quiet")
+    line = one_line(err)
+    assert code == 2
+    assert line.startswith(f"ipoc-cosim simulate: error: controller: {name!r} is {causality} and cannot be set; "
+                           f"settable: ")
+    assert "settable: K[1,1], K[1,2]" in line and "alpha" not in line.split("settable: ")[1]
+    assert not (tmp_path / "x.csv").exists()
