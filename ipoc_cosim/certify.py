@@ -13,7 +13,9 @@ Design core only (numpy, the LMI blocks); no FMI package.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Mapping
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
@@ -123,14 +125,17 @@ def design_problems(design: "Design", stored_margins: Mapping[str, float] | None
     return problems
 
 
-def check_baked_gains(K, Q, bounds, design: "Design") -> list[str]:
+def check_baked_gains(K, Q, bounds, design: "Design", claims: Mapping[str, Any] | None = None) -> list[str]:
     """Check the gains K (16, 4), Lyapunov matrix Q (4, 4) and premise bounds (4, 2) baked into a controller
     FMU against ``design``, the design the FMU claims to implement (e.g. the design JSON it carries, loaded
     with :meth:`Design.load`, which has already re-checked the design's own certificate).
 
     The certificate is recomputed at the baked gains (Z = Q^-1, G = K Z) on the design's model and options
-    and compared with the design's; the baked K, Q and bounds must equal the design's. Returns one line per
-    problem (empty: the FMU's claim holds).
+    and compared with the design's; the baked K, Q and bounds must equal the design's. ``claims``: the
+    FMU's informational values by variable name (any of ``alpha``, ``lambda``, ``mu``, ``region``, ``theorem``,
+    ``variant``, ``certificate_margin``, ``m0``, ``m1``, ``phi_max``, ``dphi_max``), each compared with the
+    design (``certificate_margin`` with the recomputed smallest margin). Returns one line per problem
+    (empty: the FMU's claim holds).
     """
     problems: list[str] = []
     arrays = {}
@@ -154,4 +159,38 @@ def check_baked_gains(K, Q, bounds, design: "Design") -> list[str]:
     problems += _failed(cert)
     if not problems:
         problems += compare_margins(cert, design.certificate.margins)
+    return problems + _claim_problems(claims or {}, design, cert)
+
+
+def _claim_problems(claims: Mapping[str, Any], design: "Design", cert: "Certificate") -> list[str]:
+    expected: dict[str, Any] = {
+        "alpha": design.alpha, "lambda": design.lam, "mu": design.mu, "region": bool(design.region),
+        "theorem": design.theorem, "variant": design.variant, "m0": design.params.m0, "m1": design.params.m1,
+        "phi_max": design.box.phi_max, "dphi_max": design.box.dphi_max,
+        "certificate_margin": cert.min_margin if cert.margins else None,
+    }
+    problems = []
+    for name, stated in claims.items():
+        if name not in expected:
+            problems.append(f"unknown claim {name!r}; known: {', '.join(expected)}")
+            continue
+        want = expected[name]
+        if isinstance(want, str) or isinstance(want, bool) or want is None or isinstance(stated, (str, bool)):
+            same = (bool(stated) == want) if isinstance(want, bool) else stated == want
+        else:
+            same = abs(float(stated) - float(want)) <= MARGIN_ATOL + MARGIN_RTOL * abs(float(want))
+        if not same:
+            what = "the baked gains give" if name == "certificate_margin" else "the design has"
+            problems.append(f"the FMU states {name} = {_show(stated)}, {what} {_show(want)}")
     return problems
+
+
+def _show(v: Any) -> str:
+    return f"{float(v):.6g}" if isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) else repr(v)
+
+
+def design_file_for(fmu_path: "str | os.PathLike[str]") -> Path | None:
+    """The design JSON ``build`` writes beside a controller FMU (``PdcTheorem2.fmu`` → ``PdcTheorem2.json``),
+    or None if there is none."""
+    p = Path(fmu_path).with_suffix(".json")
+    return p if p.is_file() else None

@@ -177,6 +177,14 @@ def test_check_baked_gains(designs):
     assert "baked Q is not symmetric" in check_baked_gains(d.K, q, d.bounds, d)
     assert any("bounds" in p for p in check_baked_gains(d.K, d.Q, d.bounds * 2, d))
     assert "must be a finite 16x4" in check_baked_gains(d.K[:3], d.Q, d.bounds, d)[0]
+    claims = {"alpha": 0.9, "lambda": 7.0, "theorem": "theorem2", "variant": "exact", "region": False,
+              "certificate_margin": d.certificate.min_margin, "m0": d.params.m0, "phi_max": d.box.phi_max}
+    assert check_baked_gains(d.K, d.Q, d.bounds, d, claims) == []
+    lies = check_baked_gains(d.K, d.Q, d.bounds, d, {**claims, "alpha": 5.0, "certificate_margin": 1.0})
+    assert lies == ["the FMU states alpha = 5, the design has 0.9",
+                    f"the FMU states certificate_margin = 1, the baked gains give {d.certificate.min_margin:.6g}"]
+    assert check_baked_gains(-d.K, d.Q, d.bounds, d, claims)[-1].startswith(
+        "the FMU states certificate_margin = 0.0278668, the baked gains give -")
     lqr = designs["lqr"]
     assert check_baked_gains(lqr.K, lqr.Q, lqr.bounds, lqr) == []
     assert check_baked_gains(-lqr.K, lqr.Q, lqr.bounds, lqr)
