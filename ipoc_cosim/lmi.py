@@ -21,6 +21,7 @@ import numpy as np
 
 from .design import Certificate, Design
 from .memberships import N_RULES
+from .numbers import show
 from .params import initial_state
 from .ts_model import TSModel
 
@@ -55,11 +56,11 @@ class LmiOptions:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.alpha, (int, float)) and math.isfinite(self.alpha) and self.alpha >= 0):
-            raise ValueError(f"alpha must be a finite number >= 0 (1/s), got {self.alpha!r}")
+            raise ValueError(f"alpha must be a finite number >= 0 (1/s), got {show(self.alpha)}")
         for name in ("lam", "mu"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+                raise ValueError(f"{name} must be a finite number > 0, got {show(v)}")
 
     @property
     def needs_x0(self) -> bool:
@@ -362,7 +363,7 @@ def max_alpha(model: TSModel, lam: float | None = 7.0, x0: Iterable[float] | Non
     is returned only when no alpha > ``MIN_BRACKET`` is feasible), so ``tol`` never buys a trivial answer.
     """
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be a finite number > 0, got {tol!r}")
+        raise ValueError(f"tol must be a finite number > 0, got {show(tol)}")
     x0t = tuple(float(v) for v in x0) if x0 is not None else None
     base = LmiOptions(alpha=0.0, lam=lam, mu=mu, region=region, x0=x0t)
     t0 = time.perf_counter()

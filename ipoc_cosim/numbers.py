@@ -49,3 +49,11 @@ def parse_numbers(text: str, n: int | None, what: str) -> list[float]:
     if not vals:
         raise ValueError(f"{what} needs at least one number, got {text!r}")
     return vals
+
+
+def show(value: object) -> str:
+    """``repr`` for messages, without numpy's wrapper: ``np.float64(nan)`` → ``nan``, ``np.int64(3)`` → ``3``."""
+    item = getattr(value, "item", None)
+    if callable(item) and type(value).__module__ == "numpy" and getattr(value, "ndim", 1) == 0:
+        value = item()
+    return repr(value)

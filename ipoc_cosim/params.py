@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .numbers import show
+
 STATE_NAMES: tuple[str, ...] = ("x_d", "dx_d", "phi", "dphi")
 STATE_UNITS: tuple[str, ...] = ("m", "m/s", "rad", "rad/s")
 
@@ -20,16 +22,16 @@ def _check_finite(name: str, value: float) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+        raise ValueError(f"{name} must be a real number, got {show(value)}") from None
     if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise ValueError(f"{name} must be finite, got {show(value)}")
     return v
 
 
 def _check_positive(name: str, value: float, unit: str) -> float:
     v = _check_finite(name, value)
     if v <= 0.0:
-        raise ValueError(f"{name} must be > 0 {unit}, got {value!r}")
+        raise ValueError(f"{name} must be > 0 {unit}, got {show(value)}")
     return v
 
 
@@ -60,7 +62,7 @@ class Box:
     def __post_init__(self) -> None:
         phi_max = _check_positive("phi_max", self.phi_max, "rad")
         if phi_max >= math.pi / 2:
-            raise ValueError(f"phi_max must be in (0, pi/2) rad so that cos(phi_max) > 0, got {self.phi_max!r}")
+            raise ValueError(f"phi_max must be in (0, pi/2) rad so that cos(phi_max) > 0, got {show(self.phi_max)}")
         object.__setattr__(self, "phi_max", phi_max)
         object.__setattr__(self, "dphi_max", _check_positive("dphi_max", self.dphi_max, "rad/s"))
 

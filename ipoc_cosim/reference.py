@@ -16,6 +16,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .design import Design
+from .numbers import show
 from .params import Params
 from .pdc import pdc, pdc_scalar
 from .plant import rhs, rk4_step_scalar, substeps
@@ -35,9 +36,9 @@ class Trajectory:
 
 def _steps(t_end: float, h: float) -> int:
     if not (h > 0):
-        raise ValueError(f"step h must be > 0 s, got {h!r}")
+        raise ValueError(f"step h must be > 0 s, got {show(h)}")
     if not (t_end > 0):
-        raise ValueError(f"t_end must be > 0 s, got {t_end!r}")
+        raise ValueError(f"t_end must be > 0 s, got {show(t_end)}")
     n = round(t_end / h)
     if abs(n * h - t_end) > 1e-9 * max(1.0, t_end):
         raise ValueError(f"step h = {h:g} s does not divide the horizon t_end = {t_end:g} s")

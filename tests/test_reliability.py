@@ -608,3 +608,16 @@ def test_informational_constants_cannot_be_set(built_fmus, tmp_path, capsys, ass
                            f"settable: ")
     assert "settable: K[1,1], K[1,2]" in line and "alpha" not in line.split("settable: ")[1]
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_messages_have_no_numpy_reprs():
+    from ipoc_cosim.numbers import show
+    from ipoc_cosim.params import Params
+
+    assert show(np.float64("nan")) == "nan" and show(np.int64(3)) == "3" and show("a") == "'a'"
+    with pytest.raises(ValueError) as e:
+        Params(m0=np.float64("nan"))
+    assert str(e.value) == "m0 must be finite, got nan"
+    with pytest.raises(ValueError) as e:
+        lmi.LmiOptions(alpha=np.float64(-1.0))
+    assert "np." not in str(e.value) and "got -1.0" in str(e.value)

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any, Self
 
 from ..atomic import check_output_file
+from ..numbers import show
 from ..signals import describe as describe_signal
 from .errors import CosimError, CosimInterrupted, SystemError_
 from .fmu import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
@@ -55,7 +56,7 @@ def _check_step(step: float | None) -> float:
     if step is None:
         raise SystemError_("no communication step given (argument 'step' or the system file's \"step\")")
     if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
-        raise SystemError_(f"step must be a finite number > 0 s, got {step!r}")
+        raise SystemError_(f"step must be a finite number > 0 s, got {show(step)}")
     return float(step)
 
 
@@ -67,7 +68,7 @@ def _check_algorithm(algorithm: str) -> str:
 
 def _check_time(value: Any, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SystemError_(f"{what} must be a finite number of seconds, got {value!r}")
+        raise SystemError_(f"{what} must be a finite number of seconds, got {show(value)}")
     return float(value)
 
 
@@ -87,7 +88,7 @@ def count_steps(start: float, stop: float, step: float) -> int:
 
 def _check_log_every(log_every: Any) -> int:
     if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
-        raise SystemError_(f"log_every must be an integer >= 1, got {log_every!r}")
+        raise SystemError_(f"log_every must be an integer >= 1, got {show(log_every)}")
     return log_every
 
 
