@@ -43,6 +43,23 @@ class DesignError(RuntimeError):
         super().__init__(f"{theorem} ({opts}): {status}" + (f" — {detail}" if detail else ""))
 
 
+def _real(v: object) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def _x0(x0: Iterable[float] | None) -> tuple[float, ...] | None:
+    """None, or the initial state as 4 finite floats (ValueError otherwise)."""
+    if x0 is None:
+        return None
+    try:
+        vals = tuple(x0)
+    except TypeError:
+        raise ValueError(f"x0 must be 4 finite numbers (x_d, dx_d, phi, dphi), got {show(x0)}") from None
+    if len(vals) != 4 or not all(_real(v) and math.isfinite(v) for v in vals):
+        raise ValueError(f"x0 must be 4 finite numbers (x_d, dx_d, phi, dphi), got {', '.join(map(show, vals))}")
+    return tuple(float(v) for v in vals)
+
+
 @dataclass(frozen=True)
 class LmiOptions:
     """What to impose. alpha: decay rate (1/s, >= 0); lam: output bound (> 0) for the known x0;
@@ -55,11 +72,11 @@ class LmiOptions:
     x0: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.alpha, (int, float)) and math.isfinite(self.alpha) and self.alpha >= 0):
+        if not (_real(self.alpha) and math.isfinite(self.alpha) and self.alpha >= 0):
             raise ValueError(f"alpha must be a finite number >= 0 (1/s), got {show(self.alpha)}")
         for name in ("lam", "mu"):
             v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v > 0):
+            if v is not None and not (_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {show(v)}")
 
     @property
@@ -348,7 +365,7 @@ def theorem1(model: TSModel, solver: str = "CLARABEL") -> Design:
 def theorem2(model: TSModel, alpha: float = 0.9, lam: float | None = 7.0, x0: Iterable[float] | None = None,
              mu: float | None = None, region: bool = False, solver: str = "CLARABEL") -> Design:
     """Theorem 2, eq. (13)–(17): decay rate alpha (1/s) and ||y|| <= lam for the known x0 (shape (4,))."""
-    x0t = tuple(float(v) for v in x0) if x0 is not None else None
+    x0t = _x0(x0)
     return synthesize(model, LmiOptions(alpha=alpha, lam=lam, mu=mu, region=region, x0=x0t), solver)
 
 
@@ -364,7 +381,7 @@ def max_alpha(model: TSModel, lam: float | None = 7.0, x0: Iterable[float] | Non
     """
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol > 0):
         raise ValueError(f"tol must be a finite number > 0, got {show(tol)}")
-    x0t = tuple(float(v) for v in x0) if x0 is not None else None
+    x0t = _x0(x0)
     base = LmiOptions(alpha=0.0, lam=lam, mu=mu, region=region, x0=x0t)
     t0 = time.perf_counter()
     prob = _problem(model, base, solver)

@@ -100,3 +100,46 @@ def test_simulate_with_random_arguments(flags, csv_is_input, built_fmus, tmp_pat
     else:
         assert csv.read_bytes() == SENTINEL
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+values = st.one_of(st.none(), st.booleans(), st.sampled_from([0, 1, -1, 0.5, 1e-3, 2.0, 1e300, float("nan"),
+                                                               float("inf"), "1", "pi", b"x"]),
+                   st.floats(allow_nan=True, allow_infinity=True, width=32))
+
+
+@pytest.mark.slow
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(stop=values, step=values, start=values, log_every=values, phi0=values)
+def test_api_simulate_with_random_arguments(stop, step, start, log_every, phi0, built_fmus, tmp_path):
+    from ipoc_cosim.closed_loop import closed_loop_system
+    from ipoc_cosim.cosim import CosimError, simulate
+
+    csv = tmp_path / "api.csv"
+    csv.write_bytes(SENTINEL)
+    system = closed_loop_system(built_fmus["plant"], built_fmus["theorem2"])
+    if isinstance(stop, (int, float)) and isinstance(step, (int, float)) and not isinstance(step, bool) \
+            and step > 0 and abs(stop) / step > 5e4:
+        stop = 50 * step  # keep each example short; huge horizons are the memory check's (tested elsewhere)
+    try:
+        result = simulate(system, stop_time=stop, step=step, start_time=start, log_every=log_every,
+                          parameters={"plant": {"phi0": phi0}}, csv=csv, progress=False)
+    except (ValueError, CosimError) as exc:
+        assert str(exc) and "\n" not in str(exc).strip() or isinstance(exc, CosimError)
+        assert csv.read_bytes() == SENTINEL
+    else:
+        assert len(read_csv(csv)) == len(result)
+
+
+@pytest.mark.slow
+@settings(max_examples=30, deadline=None)
+@given(alpha=values, lam=values, mu=values, x0=st.one_of(values, st.lists(values, max_size=5)))
+def test_api_design_with_random_arguments(alpha, lam, mu, x0):
+    from ipoc_cosim import lmi
+    from ipoc_cosim.paper import paper_model
+
+    try:
+        d = lmi.theorem2(paper_model("exact"), alpha=alpha, lam=lam, mu=mu, x0=x0)
+    except (ValueError, lmi.DesignError) as exc:
+        assert str(exc).strip() and "\n" not in str(exc).strip()
+    else:
+        assert d.certificate.ok
