@@ -19,18 +19,18 @@ from typing import Iterable
 import cvxpy as cp
 import numpy as np
 
-from .design import Certificate, Design
+from .design import Design
 from .errors import RunError
 from .memberships import N_RULES
+from .numbers import show
 from .params import initial_state
+from .lmi_blocks import _TRIU, NZ, PAIRS, Certificate, LmiOptions, _x0, certify, lmi_blocks, split  # noqa: F401 (public here too)
 from .ts_model import TSModel
 
 MARGIN = 1e-6
+MIN_BRACKET = 1e-6  # max_alpha: below this, alpha = 0 is the answer
 SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS")
-PAIRS: tuple[tuple[int, int], ...] = tuple((i, j) for i in range(N_RULES) for j in range(i + 1, N_RULES))
-NZ = 10
 NV = NZ + 4 * N_RULES
-_TRIU = [(a, b) for a in range(4) for b in range(a, 4)]
 
 
 class DesignError(RunError):
@@ -40,77 +40,6 @@ class DesignError(RunError):
         self.theorem, self.options, self.status = theorem, dict(options), status
         opts = ", ".join(f"{k}={v}" for k, v in options.items() if v is not None)
         super().__init__(f"{theorem} ({opts}): {status}" + (f" — {detail}" if detail else ""))
-
-
-@dataclass(frozen=True)
-class LmiOptions:
-    """What to impose. alpha: decay rate (1/s, >= 0); lam: output bound (> 0) for the known x0;
-    mu: input bound (N, > 0) for the known x0; region: keep {x^T Z^-1 x <= 1} inside the modelling box."""
-
-    alpha: float = 0.0
-    lam: float | None = None
-    mu: float | None = None
-    region: bool = False
-    x0: tuple[float, ...] | None = None
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.alpha, (int, float)) and math.isfinite(self.alpha) and self.alpha >= 0):
-            raise ValueError(f"alpha must be a finite number >= 0 (1/s), got {self.alpha!r}")
-        for name in ("lam", "mu"):
-            v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-
-    @property
-    def needs_x0(self) -> bool:
-        return self.lam is not None or self.mu is not None or self.region
-
-    def structure(self) -> tuple:
-        """Everything that changes the problem's shape (not parameter values)."""
-        return (self.lam is not None, self.mu is not None, self.region, self.x0 if self.needs_x0 else None)
-
-
-# ---------------------------------------------------------------------------------------------------
-# numpy: the LMI blocks at a point (used for the certificate; independent of the coefficient build)
-
-def split(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """v (74,) → Z (4, 4), G (16, 4)."""
-    Z = np.zeros((4, 4))
-    for k, (a, b) in enumerate(_TRIU):
-        Z[a, b] = Z[b, a] = v[k]
-    return Z, np.asarray(v[NZ:]).reshape(N_RULES, 4)
-
-
-def lmi_blocks(model: TSModel, Z: np.ndarray, G: np.ndarray, opts: LmiOptions) -> dict[str, np.ndarray]:
-    """Every LMI block (symmetric) at (Z, G), required >= 0 (the margin is applied by the caller)."""
-    A, B, al = model.A, model.B, opts.alpha
-    blocks: dict[str, np.ndarray] = {"Z>0": Z}
-    D = [-(A[i] @ Z + Z @ A[i].T) for i in range(N_RULES)]
-    BG = [[B[i] @ G[j][None, :] for j in range(N_RULES)] for i in range(N_RULES)]
-    for i in range(N_RULES):
-        blocks[f"rule {i + 1}"] = D[i] + BG[i][i] + BG[i][i].T - 2 * al * Z
-    for i, j in PAIRS:
-        blocks[f"pair {i + 1},{j + 1}"] = (D[i] + D[j] + BG[i][j] + BG[i][j].T + BG[j][i] + BG[j][i].T
-                                           - 4 * al * Z)
-    if opts.needs_x0:
-        x0 = np.asarray(opts.x0, dtype=float)[:, None]
-        blocks["x0 in ellipsoid"] = np.block([[np.ones((1, 1)), x0.T], [x0, Z]])
-    if opts.lam is not None:
-        C = model.C[0]
-        blocks["output"] = np.block([[Z, Z @ C.T], [C @ Z, opts.lam ** 2 * np.eye(C.shape[0])]])
-    if opts.mu is not None:
-        for i in range(N_RULES):
-            g = G[i][None, :]
-            blocks[f"input {i + 1}"] = np.block([[Z, g.T], [g, opts.mu ** 2 * np.eye(1)]])
-    if opts.region:
-        blocks["region phi"] = np.array([[model.box.phi_max ** 2 - Z[2, 2]]])
-        blocks["region dphi"] = np.array([[model.box.dphi_max ** 2 - Z[3, 3]]])
-    return {k: 0.5 * (m + m.T) for k, m in blocks.items()}
-
-
-def certify(model: TSModel, Z: np.ndarray, G: np.ndarray, opts: LmiOptions) -> Certificate:
-    """Smallest eigenvalue of every block at (Z, G); ok iff all are > 0 (tol = 0)."""
-    return Certificate({k: float(np.linalg.eigvalsh(m)[0]) for k, m in lmi_blocks(model, Z, G, opts).items()}, 0.0)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -347,7 +276,7 @@ def theorem1(model: TSModel, solver: str = "CLARABEL") -> Design:
 def theorem2(model: TSModel, alpha: float = 0.9, lam: float | None = 7.0, x0: Iterable[float] | None = None,
              mu: float | None = None, region: bool = False, solver: str = "CLARABEL") -> Design:
     """Theorem 2, eq. (13)–(17): decay rate alpha (1/s) and ||y|| <= lam for the known x0 (shape (4,))."""
-    x0t = tuple(float(v) for v in x0) if x0 is not None else None
+    x0t = _x0(x0)
     return synthesize(model, LmiOptions(alpha=alpha, lam=lam, mu=mu, region=region, x0=x0t), solver)
 
 
@@ -356,12 +285,14 @@ def max_alpha(model: TSModel, lam: float | None = 7.0, x0: Iterable[float] | Non
               alpha_hi: float = 2.0) -> Design:
     """The largest decay rate (the GEVP "maximise alpha") by bisection on the DPP parameter alpha.
 
-    Returns the design at the largest feasible alpha found; ``options['alpha_tol']`` is the bracket width
-    (<= tol) and ``options['alpha_upper']`` the smallest alpha found infeasible.
+    Returns the design at the largest feasible alpha found, a lower bound of the largest within ``tol``;
+    ``options['alpha_tol']`` is the final bracket width (<= tol) and ``options['alpha_upper']`` the smallest
+    alpha found infeasible. A coarse ``tol`` still bisects until a positive feasible alpha is found (alpha = 0
+    is returned only when no alpha > ``MIN_BRACKET`` is feasible), so ``tol`` never buys a trivial answer.
     """
-    if not (tol > 0):
-        raise ValueError(f"tol must be > 0, got {tol!r}")
-    x0t = tuple(float(v) for v in x0) if x0 is not None else None
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a finite number > 0, got {show(tol)}")
+    x0t = _x0(x0)
     base = LmiOptions(alpha=0.0, lam=lam, mu=mu, region=region, x0=x0t)
     t0 = time.perf_counter()
     prob = _problem(model, base, solver)
@@ -382,7 +313,7 @@ def max_alpha(model: TSModel, lam: float | None = 7.0, x0: Iterable[float] | Non
         if hi > 1e3:
             raise DesignError("theorem2", _opt_dict(base, solver), "unbounded", "alpha > 1000 still feasible")
     steps = 0
-    while hi - lo > tol:
+    while hi - lo > tol or (lo == 0.0 and hi > MIN_BRACKET):
         mid = 0.5 * (lo + hi)
         v = feasible(mid)
         steps += 1

@@ -12,22 +12,11 @@ from scipy.linalg import solve_continuous_are
 
 from .design import Certificate, Design
 from .memberships import N_RULES
-from .params import Params
-from .ts_model import TSModel
+from .ts_model import TSModel, linearisation
 
 #: Default weights: state cost diag(x_d, dx_d, phi, dphi) and input cost (1/N^2).
 Q_DEFAULT = (1.0, 1.0, 10.0, 1.0)
 R_DEFAULT = 0.1
-
-
-def linearisation(p: Params) -> tuple[np.ndarray, np.ndarray]:
-    """A (4, 4), B (4, 1) of eq. (4) at x = 0, u = 0."""
-    A = np.array([[0, 1, 0, 0],
-                  [0, 0, -p.m1 * p.g / p.m0, 0],
-                  [0, 0, 0, 1],
-                  [0, 0, (p.m0 + p.m1) * p.g / (p.m0 * p.l), 0]], dtype=float)
-    B = np.array([[0.0], [1.0 / p.m0], [0.0], [-1.0 / (p.m0 * p.l)]])
-    return A, B
 
 
 def lqr(model: TSModel, q: tuple[float, float, float, float] = Q_DEFAULT, r: float = R_DEFAULT) -> Design:

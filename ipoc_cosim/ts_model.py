@@ -113,3 +113,13 @@ def mismatch(model: TSModel, n: int = 20_000, u_max: float = 50.0, seed: int = 0
     ])
     u = rng.uniform(-u_max, u_max, n)
     return float(np.max(np.abs(model.rhs(x, u) - rhs(model.params, x, u))))
+
+
+def linearisation(p: Params) -> tuple[np.ndarray, np.ndarray]:
+    """A (4, 4), B (4, 1) of eq. (4) at x = 0, u = 0."""
+    A = np.array([[0, 1, 0, 0],
+                  [0, 0, -p.m1 * p.g / p.m0, 0],
+                  [0, 0, 0, 1],
+                  [0, 0, (p.m0 + p.m1) * p.g / (p.m0 * p.l), 0]], dtype=float)
+    B = np.array([[0.0], [1.0 / p.m0], [0.0], [-1.0 / (p.m0 * p.l)]])
+    return A, B

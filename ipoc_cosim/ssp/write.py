@@ -35,6 +35,7 @@ from typing import Any
 from ..atomic import atomic_write
 from ..cosim.errors import SystemSpecError
 from ..cosim.fmu import ModelInterface
+from ..cosim.schedule import build_schedule
 from ..cosim.system import ALGORITHMS, Instance, ParameterValue, System, group_parameter_overrides
 from ..cosim.wiring import Wiring
 from .schema import (MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE, SSD_NAME, validate_ssd,
@@ -104,8 +105,10 @@ def export_members(system: System, parameters: ParameterOverrides | None) -> lis
         used[file_name] = data
         found.append((inst, data, file_name, md))
     # the master's own checks (a Master builds the same Wiring), so an export refuses what simulate refuses
-    wiring = Wiring([inst.name for inst in system.instances],
-                    [ModelInterface.from_model_description(md) for *_, md in found], system.connections)
+    interfaces = [ModelInterface.from_model_description(md) for *_, md in found]
+    wiring = Wiring([inst.name for inst in system.instances], interfaces, system.connections)
+    # ... and the master's exchange order: an algebraic loop, which simulate refuses, is refused before writing
+    build_schedule([inst.name for inst in system.instances], interfaces, wiring.links)
     members = []
     for i, (inst, data, file_name, md) in enumerate(found):
         values: dict[str, ParameterValue] = {}
