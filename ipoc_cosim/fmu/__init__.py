@@ -1,0 +1,1 @@
+"""Building, describing and checking ipoc_cosim's FMUs (see the submodules)."""
