@@ -7,7 +7,7 @@ import tempfile
 from pathlib import Path
 
 from ipoc_cosim.atomic import atomic_write_text
-from ipoc_cosim.fmu_build import build_all
+from ipoc_cosim.fmu.build import build_all
 from ipoc_cosim.paper import paper_designs
 
 from . import accuracy_bench, cosim_bench, lmi_bench, memory_bench

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ipoc_cosim.fmu_build import build_all
+from ipoc_cosim.fmu.build import build_all
 from ipoc_cosim.paper import paper_designs
 from ipoc_cosim.sweep import NUMERIC_COLUMNS, SweepSettings, SweepSpec, local_cluster, run_sweep
 

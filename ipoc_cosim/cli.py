@@ -133,12 +133,12 @@ def _check_design_args(args: argparse.Namespace) -> None:
 
 def _check_name(name: str) -> str:
     """A design name for --name: identifier-like, giving a legal, unreserved controller model name."""
-    from .fmu_build import _check_model_name, controller_model_name
+    from .fmu.interface import check_model_name, controller_model_name
 
     if not _NAME.match(name):
         raise UsageError(f"--name must be a letter followed by letters, digits or '_', got {name!r}")
     try:
-        _check_model_name(controller_model_name(name))
+        check_model_name(controller_model_name(name))
     except ValueError as exc:
         raise UsageError(f"--name {name!r}: {exc}") from None
     return name
@@ -188,7 +188,8 @@ def cmd_design(args) -> int:
 
 def cmd_build(args) -> int:
     from .design import Design
-    from .fmu_build import PLANT_MODEL_NAME, build_all, controller_model_name
+    from .fmu.build import build_all
+    from .fmu.interface import PLANT_MODEL_NAME, controller_model_name
     from .paper import paper_designs
 
     check_output_dir(args.out, "--out")
@@ -293,7 +294,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .fmu_build import fmutool_check, validate_fmu
+    from .fmu.validate import fmutool_check, validate_fmu
 
     bad = 0
     for f in args.fmus:

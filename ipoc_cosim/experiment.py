@@ -19,7 +19,7 @@ from .atomic import atomic_write_text, check_output_dir
 from .closed_loop import PLANT, closed_loop_system, trajectory_columns, x0_parameters
 from .cosim import count_steps, simulate
 from .design import Design
-from .fmu_build import build_all
+from .fmu.build import build_all
 from .metrics import metrics
 from .paper import REPORTED, paper_designs
 from .params import PAPER, STATE_NAMES, Params

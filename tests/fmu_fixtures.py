@@ -11,7 +11,7 @@ import pytest
 from fmpy import extract
 
 from fmu_helpers import Fmu
-from ipoc_cosim.fmu_build import build_all
+from ipoc_cosim.fmu.build import build_all
 
 
 @pytest.fixture(scope="session")

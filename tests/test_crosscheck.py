@@ -15,7 +15,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.util import read_csv as fmpy_read_csv
 from fmpy.util import read_ref_opt_file
 
-from ipoc_cosim.crosscheck import DEFAULT_STEP, DEFAULT_STOP, files_of, force_profile, plant_case, read_crosscheck
+from ipoc_cosim.fmu.crosscheck import DEFAULT_STEP, DEFAULT_STOP, files_of, force_profile, plant_case, read_crosscheck
 from ipoc_cosim.pdc import pdc
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus

@@ -1,5 +1,5 @@
-"""Building the FMUs: file layout, modelDescription fixes, both validators on every FMU, the bundled kernels,
-and the FMUs run from elsewhere with the source checkout not importable."""
+"""Building the FMUs: file layout, the modelDescription written from the interface table, both validators on
+every FMU, the bundled kernels, and the FMUs run from elsewhere with the source checkout not importable."""
 from __future__ import annotations
 
 import hashlib
@@ -8,7 +8,6 @@ import os
 import shutil
 import subprocess
 import sys
-import textwrap
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -18,12 +17,16 @@ import pytest
 from fmpy import read_model_description
 
 from fmu_helpers import ALL_FMUS, CONTROLLERS, STATES
-from ipoc_cosim import fmu_build
 from ipoc_cosim.design import Design
-from ipoc_cosim.fmu_build import (BOUND_NAMES, CONTROLLER_PARAMETERS, K_NAMES, PLANT_OUTPUTS, PLANT_PARAMETERS,
-                                  FmuBuildError, build_controller_fmu, build_plant_fmu, controller_model_name,
-                                  fix_model_description, fmutool_check, kernel_package, support_module,
-                                  validate_fmu)
+from ipoc_cosim.fmu import bundling
+from ipoc_cosim.fmu.build import build_all, build_controller_fmu, build_plant_fmu
+from ipoc_cosim.fmu.bundling import kernel_package, support_module
+from ipoc_cosim.fmu.errors import FmuBuildError
+from ipoc_cosim.fmu.interface import (BOUND_NAMES, K_NAMES, Q_NAMES, controller_interface, controller_model_name,
+                                      plant_interface)
+from ipoc_cosim.fmu.model_description import model_description_xml
+from ipoc_cosim.fmu.pythonfmu import package_version
+from ipoc_cosim.fmu.validate import fmutool_check, validate_fmu
 from ipoc_cosim.params import PAPER, Params
 from ipoc_cosim.pdc import pdc_scalar
 from ipoc_cosim.plant import rk4_step_scalar
@@ -32,6 +35,9 @@ pytest_plugins = ("fmu_fixtures",)  # built_fmus, unzipped, open_fmu
 
 REPO = Path(__file__).resolve().parent.parent
 MODEL_NAMES = {"plant": "IpocPlant", "theorem1": "PdcTheorem1", "theorem2": "PdcTheorem2", "lqr": "PdcLqr"}
+PLANT_OUTPUTS = STATES
+PLANT_PARAMETERS = ("m0", "m1", "l", "g", "x_d0", "dx_d0", "phi0", "dphi0", "h_max")
+CONTROLLER_PARAMETERS = K_NAMES + BOUND_NAMES + ("m0", "m1", "phi_max", "dphi_max") + Q_NAMES
 
 
 def model_description(path: Path) -> str:
@@ -78,10 +84,10 @@ def test_each_fmu_has_unique_module_and_class_and_shares_the_kernels(built_fmus)
 
 
 def test_every_fmu_carries_the_one_support_module(built_fmus):
-    """The slaves' shared support (fmu_src/_fmu_support.py) is bundled verbatim in every FMU under the name of
+    """The slaves' shared support (fmu_src/python/_fmu_support.py) is bundled verbatim in every FMU under the name of
     its hash, and the slave scripts name it and no longer carry its code."""
     name, data = support_module()
-    assert data == (REPO / "fmu_src" / "_fmu_support.py").read_bytes()
+    assert data == (REPO / "fmu_src" / "python" / "_fmu_support.py").read_bytes()
     assert name == f"_ipoc_fmu_support_{hashlib.sha256(data).hexdigest()[:8]}" and support_module() == (name, data)
     for key, path in built_fmus.items():
         with zipfile.ZipFile(path) as zf:
@@ -98,10 +104,10 @@ def test_every_fmu_carries_the_one_support_module(built_fmus):
 
 def test_support_module_imports_are_restricted():
     ok = b"import ctypes, json, os, sys\nfrom pythonfmu import Fmi2Slave\nfrom xml.etree.ElementTree import Element\n"
-    fmu_build._check_imports("ok.py", ok, fmu_build._SUPPORT_ALLOWED_IMPORTS, (), "rule")
+    bundling.check_imports("ok.py", ok, bundling.SUPPORT_ALLOWED_IMPORTS, (), "rule")
     for bad in (b"import numpy\n", b"from ipoc_cosim import plant\n", b"from . import plant\n"):
         with pytest.raises(FmuBuildError, match="may import only"):
-            fmu_build._check_imports("bad.py", bad, fmu_build._SUPPORT_ALLOWED_IMPORTS, (), "may import only x")
+            bundling.check_imports("bad.py", bad, bundling.SUPPORT_ALLOWED_IMPORTS, (), "may import only x")
 
 
 def test_kernel_package_name_is_the_hash_of_its_content():
@@ -115,11 +121,11 @@ def test_kernel_package_name_is_the_hash_of_its_content():
 
 
 def test_kernel_imports_are_restricted():
-    fmu_build._check_kernel_imports("ok.py", b"import math\nimport numpy as np\nfrom .memberships import sinc\n")
+    bundling.check_kernel_imports("ok.py", b"import math\nimport numpy as np\nfrom .memberships import sinc\n")
     for bad in (b"import ipoc_cosim\n", b"from ipoc_cosim.params import Box\n", b"from .design import Design\n",
                 b"import scipy.linalg\n"):
         with pytest.raises(FmuBuildError, match="may import only"):
-            fmu_build._check_kernel_imports("bad.py", bad)
+            bundling.check_kernel_imports("bad.py", bad)
 
 
 def test_build_restores_sys_path_and_modules(tmp_path, designs):
@@ -141,7 +147,9 @@ def test_bad_build_arguments(tmp_path, designs):
     with pytest.raises(ValueError, match="reserved"):
         build_controller_fmu(designs["lqr"], tmp_path, model_name="IpocPlant")
     with pytest.raises(ValueError, match="distinct names"):
-        fmu_build.build_all(tmp_path, {"a": designs["lqr"], "b": designs["lqr"]})
+        build_all(tmp_path, {"a": designs["lqr"], "b": designs["lqr"]})
+    with pytest.raises(ValueError, match="backend must be one of"):
+        build_all(tmp_path, designs, backend="fortran")
     with pytest.raises(TypeError):
         build_controller_fmu({"K": 1}, tmp_path)
     assert not list(tmp_path.glob("*.fmu"))
@@ -166,9 +174,13 @@ def test_plant_model_description(built_fmus):
     assert all(v[n].causality == "parameter" and v[n].variability == "fixed" for n in PLANT_PARAMETERS)
     assert [v[n].unit for n in ("m0", "m1", "l", "g", "h_max")] == ["kg", "kg", "m", "m/s2", "s"]
     assert float(v["g"].start) == 9.81 and float(v["phi0"].start) == PAPER.x0[2]
-    assert all(u.dependencies == [] for u in md.outputs)  # no direct feedthrough
-    assert {u.variable.name: [d.name for d in u.dependencies] for u in md.initialUnknowns} \
-        == {n: [f"{n}0"] for n in PLANT_OUTPUTS}
+    # no direct feedthrough: each output is its own state (a known, FMI 2.0 section 3.2.2), no input
+    assert {u.variable.name: [d.name for d in u.dependencies] for u in md.outputs} == {n: [n] for n in PLANT_OUTPUTS}
+    assert [u.variable.name for u in md.derivatives] == [f"der({n})" for n in PLANT_OUTPUTS]
+    assert [v[f"der({n})"].derivative.name for n in PLANT_OUTPUTS] == list(PLANT_OUTPUTS)
+    initial = {u.variable.name: [d.name for d in u.dependencies] for u in md.initialUnknowns}
+    assert {n: initial[n] for n in PLANT_OUTPUTS} == {n: [f"{n}0"] for n in PLANT_OUTPUTS}
+    assert sorted(initial["der(dx_d)"]) == sorted(["u", "m0", "m1", "l", "g", "phi0", "dphi0"])
     assert all(x.description for x in md.modelVariables) and "eq. (4)" in md.description
 
 
@@ -182,7 +194,8 @@ def test_controller_model_description(built_fmus, designs, key):
     assert {u.variable.name: sorted(x.name for x in u.dependencies) for u in md.outputs} \
         == {n: sorted(STATES) for n in ("u", "V", "in_box")}  # direct feedthrough declared
     assert v["in_box"].type == "Boolean" and v["in_box"].variability == "discrete"
-    assert v["theorem"].type == "String" and v["theorem"].variability == "fixed"
+    assert v["theorem"].type == "String" and (v["theorem"].causality, v["theorem"].variability) == ("local",
+                                                                                                  "constant")
     assert all(v[n].variability == "tunable" for n in K_NAMES + BOUND_NAMES)
     assert all(n in v for n in CONTROLLER_PARAMETERS)
     assert [v[f"K[7,{c}]"].unit for c in range(1, 5)] == ["N/m", "N.s/m", "N/rad", "N.s/rad"]
@@ -245,30 +258,43 @@ def test_validators_report_broken_model_descriptions(built_fmus, tmp_path):
     text = "\n".join(problems)
     assert "InitialUnknowns does not contain the expected set" in text
     assert 'must have variability != "continuous"' in text
-    assert "has no unit" in text and "lacks the variable K[5,2]" in text
+    assert "has no unit" in text and "lacks the variable K[5,2]" in text and "unexpected variables: ['Kx[5,2]']" in text
     assert "must declare dependencies" in text
     tool = fmutool_check(bad)
     assert any("cannot be continuous" in p for p in tool)
     assert fmutool_check(tmp_path / "missing.fmu") and validate_fmu(tmp_path / "missing.fmu")
 
 
-def test_fix_model_description_is_what_makes_pythonfmu_output_valid(built_fmus, tmp_path):
-    """Undoing the fix (pythonfmu's raw ModelStructure) makes fmpy's validator complain; fixing again passes."""
-    xml = model_description(built_fmus["plant"])
-    raw = xml.split("<ModelStructure>")[0] + textwrap.dedent("""\
-        <ModelStructure>
-            <Outputs><Unknown index="2"/><Unknown index="3"/><Unknown index="4"/><Unknown index="5"/></Outputs>
-          </ModelStructure>
-        </fmiModelDescription>
-        """)
-    bad = _corrupt(built_fmus["plant"], tmp_path / "IpocPlant.fmu", lambda _: raw)
-    assert any("InitialUnknowns" in p for p in validate_fmu(bad))
-    spec = fmu_build._Spec("IpocPlant", "d", fmu_build._plant_units(), {n: () for n in PLANT_OUTPUTS},
-                           {n: (f"{n}0",) for n in PLANT_OUTPUTS})
-    (tmp_path / "fixed").mkdir()
-    good = _corrupt(bad, tmp_path / "fixed" / "IpocPlant.fmu",
-                    lambda _: fix_model_description(raw.encode(), spec).decode())
-    assert validate_fmu(good) == []
+def test_model_description_is_the_interface_table(built_fmus, designs):
+    """pythonfmu's own modelDescription is replaced: the one in each FMU is byte for byte what the writer makes
+    of the interface table (with the FMU's content GUID)."""
+    import pythonfmu
+
+    interfaces = {"plant": plant_interface(PAPER.params, PAPER.x0, 1e-3),
+                  **{k: controller_interface(d) for k, d in designs.items()}}
+    tool = f"ipoc_cosim {package_version()} (pythonfmu {pythonfmu.__version__} backend)"
+    for key, path in built_fmus.items():
+        guid = read_model_description(str(path)).guid
+        assert model_description(path).encode() == model_description_xml(interfaces[key], guid=guid,
+                                                                          generation_tool=tool,
+                                                                          version=package_version())
+        assert validate_fmu(path, interfaces[key]) == []
+
+
+def test_validator_compares_with_the_interface(built_fmus, designs, tmp_path):
+    """Given the interface it was built from, the validator reports a start value that differs from it; and an
+    FMU without a binary for this platform is reported."""
+    other = controller_interface(designs["theorem1"], "PdcTheorem2")
+    problems = validate_fmu(built_fmus["theorem2"], other)
+    assert any(p.startswith("variable K[1,1] has start") for p in problems)
+    assert "the model description differs from the interface's" in problems
+    src = built_fmus["plant"]
+    bad = tmp_path / "IpocPlant.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for info in zin.infolist():
+            if not info.filename.startswith("binaries/linux64/"):
+                zout.writestr(info, zin.read(info))
+    assert "no binary for this platform: binaries/linux64/IpocPlant.so is missing" in validate_fmu(bad)
 
 
 # ---- relocation: the FMUs carry their kernels --------------------------------------------------------------

@@ -181,7 +181,7 @@ def test_two_plant_builds_with_different_defaults_in_one_process(open_fmu, tmp_p
     from fmpy import extract
 
     from fmu_helpers import Fmu
-    from ipoc_cosim.fmu_build import build_plant_fmu
+    from ipoc_cosim.fmu.build import build_plant_fmu
     from ipoc_cosim.params import Params
 
     other = build_plant_fmu(tmp_path, params=Params(m0=P.m0, m1=P.m1, l=P.l, g=3.0), x0=(0.0, 0.0, 0.1, 0.0))

@@ -197,8 +197,8 @@ def test_export_refuses_bad_input(system, tmp_path):
         export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"plant": {"nope": 1.0}})
     with pytest.raises(SystemError_, match="cannot be set"):
         export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"plant": {"x_d": 1.0}})
-    with pytest.raises(SystemError_, match="is Boolean"):
-        export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"controller": {"region": "maybe"}})
+    with pytest.raises(SystemError_, match=r"'region' is a local \(constant\) and cannot be set"):
+        export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"controller": {"region": True}})
     with pytest.raises(SystemError_, match="unknown instance"):
         export_ssp(system, tmp_path / "a.ssp", step=STEP, parameters={"ghost": {"a": 1.0}})
     with pytest.raises(SystemError_, match="needs a communication step"):
@@ -343,7 +343,7 @@ def test_export_ssp_command_checks_the_system_against_the_fmus(built_fmus, tmp_p
 @pytest.mark.parametrize("item, message", [
     ("plant.phi00=0.1", "plant: unknown parameter 'phi00'; settable: m0, "),
     ("controller.u=0", "controller: 'u' is an output (continuous) and cannot be set; settable: K[1,1], "),
-    ("controller.region=maybe", "parameter controller.region is Boolean; cannot set it to 'maybe'"),
+    ("controller.region=true", "controller: 'region' is a local (constant) and cannot be set; settable: K[1,1], "),
 ])
 def test_export_ssp_command_checks_set_values(built_fmus, tmp_path, capsys, item, message):
     out = tmp_path / "out.ssp"

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ipoc_cosim.fmu_build import build_all
+from ipoc_cosim.fmu.build import build_all
 from ipoc_cosim.sweep import (COLUMN_NAMES, NUMERIC_COLUMNS, SweepSettings, SweepSpec, local_cluster,
                               read_results, run_sweep)
 from ipoc_cosim.sweep.command import add_parser

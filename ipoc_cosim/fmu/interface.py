@@ -21,7 +21,8 @@ if TYPE_CHECKING:  # the table is built from these; the design core never import
     from ..params import Params
 
 __all__ = [
-    "VarType", "Unit", "Variable", "Interface", "plant_interface", "controller_interface", "controller_model_name",
+    "VarType", "Unit", "Variable", "Interface", "plant_interface", "controller_interface",
+    "controller_interface_from_values", "controller_model_name",
     "check_model_name", "PLANT_MODEL_NAME", "STATE_NAMES", "STATE_UNITS", "K_NAMES", "BOUND_NAMES", "Q_NAMES",
     "CONTROLLER_METADATA", "DEFAULT_EXPERIMENT", "UNITLESS_OK",
 ]
@@ -204,6 +205,16 @@ class Interface:
     def states(self) -> tuple[str, ...]:
         """Names of the continuous states (those with a der() variable), in the order of their derivatives."""
         return tuple(v.derivative_of for v in self.derivatives)  # type: ignore[misc]
+
+    @property
+    def initial_unknowns(self) -> tuple[Variable, ...]:
+        """ModelStructure/InitialUnknowns (FMI 2.0): outputs with initial calculated/approx, calculated parameters,
+        and the states and derivatives with initial calculated/approx; in value-reference order."""
+        states = set(self.states)
+        return tuple(v for v in self.variables
+                     if (v.causality == "output" and v.initial in ("calculated", "approx"))
+                     or v.causality == "calculatedParameter"
+                     or ((v.name in states or v.derivative_of is not None) and v.initial in ("calculated", "approx")))
 
     def unit(self, name: str) -> Unit:
         """The definition of the unit ``name``."""
@@ -388,9 +399,28 @@ def controller_interface(design: "Design", model_name: str | None = None) -> Int
     if not isinstance(design, Design):
         raise TypeError(f"design must be an ipoc_cosim.design.Design, got {type(design).__name__}")
     model_name = check_model_name(model_name or controller_model_name(design))
+    margin = design.certificate.min_margin if design.certificate.margins else None
+    metadata = {"alpha": design.alpha, "lambda": design.lam, "mu": design.mu,
+                "certificate_margin": margin if margin is not None and math.isfinite(margin) else None,
+                "region": bool(design.region), "theorem": str(design.theorem), "variant": str(design.variant)}
+    return controller_interface_from_values(
+        model_name, _controller_description(design, model_name), K=design.K.tolist(), bounds=design.bounds.tolist(),
+        Q=design.Q.tolist(), m0=design.params.m0, m1=design.params.m1, phi_max=design.box.phi_max,
+        dphi_max=design.box.dphi_max, metadata=metadata)
+
+
+def controller_interface_from_values(model_name: str, description: str, *, K: Sequence[Sequence[float]],
+                                     bounds: Sequence[Sequence[float]], Q: Sequence[Sequence[float]], m0: float,
+                                     m1: float, phi_max: float, dphi_max: float,
+                                     metadata: Mapping[str, object]) -> Interface:
+    """A controller interface from the numbers themselves: K (16x4), bounds (4x2: [s_min, s_max]), Q (4x4),
+    m0, m1 (kg), phi_max (rad), dphi_max (rad/s); ``metadata``: the Real ones (alpha, lambda, mu,
+    certificate_margin) present when not None, region (bool), theorem, variant (str)."""
     inp, out, par = "input", "output", "parameter"
     cont, fixed, tun, exact, calc = "continuous", "fixed", "tunable", "exact", "calculated"
-    K, bounds, Q = design.K.tolist(), design.bounds.tolist(), design.Q.tolist()
+    if len(K) != 16 or any(len(row) != 4 for row in K) or len(bounds) != 4 or any(len(b) != 2 for b in bounds) \
+            or len(Q) != 4 or any(len(row) != 4 for row in Q):
+        raise ValueError("controller interface: K must be 16x4, bounds 4x2, Q 4x4")
 
     variables = [_real(n, inp, cont, None, un, 0.0, f"State {n} of the plant (x = [x_d, dx_d, phi, dphi])")
                  for n, un in zip(STATE_NAMES, STATE_UNITS)]
@@ -414,12 +444,12 @@ def controller_interface(design: "Design", model_name: str | None = None) -> Int
             variables.append(_real(f"{side}[{k + 1}]", par, tun, exact, premise_units[k], bounds[k][col],
                                    f"{word} bound of premise {_PREMISES[k]} over the box"))
     variables += [
-        _real("m0", par, fixed, exact, "kg", design.params.m0, "Cart mass of the design model, used by premise s1 (> 0)"),
-        _real("m1", par, fixed, exact, "kg", design.params.m1,
+        _real("m0", par, fixed, exact, "kg", m0, "Cart mass of the design model, used by premise s1 (> 0)"),
+        _real("m1", par, fixed, exact, "kg", m1,
               "Pendulum mass of the design model, used by premise s1 (> 0)"),
-        _real("phi_max", par, fixed, exact, "rad", design.box.phi_max,
+        _real("phi_max", par, fixed, exact, "rad", phi_max,
               "Modelling box |phi| <= phi_max, in (0, pi/2); sets in_box"),
-        _real("dphi_max", par, fixed, exact, "rad/s", design.box.dphi_max,
+        _real("dphi_max", par, fixed, exact, "rad/s", dphi_max,
               "Modelling box |dphi| <= dphi_max (> 0); sets in_box"),
     ]
     q_units: dict[str, dict[str, int]] = {}
@@ -430,23 +460,19 @@ def controller_interface(design: "Design", model_name: str | None = None) -> Int
             q_units[un] = exps
             variables.append(_real(f"Q[{i + 1},{j + 1}]", par, tun, exact, un, Q[i][j],
                                    f"Lyapunov matrix entry ({STATE_NAMES[i]}, {STATE_NAMES[j]}), V = x^T Q x"))
-    margin = design.certificate.min_margin if design.certificate.margins else None
-    meta = {"alpha": design.alpha, "lambda": design.lam, "mu": design.mu,
-            "certificate_margin": margin if margin is not None and math.isfinite(margin) else None}
     for name, un, desc in _META_REALS:
-        if meta[name] is not None:
-            variables.append(_real(name, "local", "constant", exact, un, _finite(name, meta[name]), desc))
+        if metadata.get(name) is not None:
+            variables.append(_real(name, "local", "constant", exact, un, _finite(name, metadata[name]), desc))
     variables += [
         Variable("in_box", "Boolean", out, "discrete", calc, None, None,
                  "True while |phi| <= phi_max and |dphi| <= dphi_max (the T–S model is exact there)",
                  dependencies=STATE_NAMES, initial_dependencies=STATE_NAMES + ("phi_max", "dphi_max")),
-        Variable("region", "Boolean", "local", "constant", exact, None, bool(design.region),
+        Variable("region", "Boolean", "local", "constant", exact, None, bool(metadata.get("region", False)),
                  "Whether the design imposed region containment (invariant ellipsoid inside the box; "
                  "informational)"),
-        Variable("theorem", "String", "local", "constant", exact, None, str(design.theorem),
+        Variable("theorem", "String", "local", "constant", exact, None, str(metadata.get("theorem", "")),
                  "Design method: theorem1, theorem2 or lqr (informational)"),
-        Variable("variant", "String", "local", "constant", exact, None, str(design.variant),
+        Variable("variant", "String", "local", "constant", exact, None, str(metadata.get("variant", "")),
                  "T–S model variant the design was made on: exact or paper (informational)"),
     ]
-    return Interface("pdc", model_name, _controller_description(design, model_name), tuple(variables),
-                     _units(variables, q_units))
+    return Interface("pdc", model_name, description, tuple(variables), _units(variables, q_units))

@@ -16,7 +16,7 @@ from xml.etree import ElementTree as ET
 
 from .interface import DEFAULT_EXPERIMENT, Interface, Variable
 
-__all__ = ["model_description_xml", "LOG_CATEGORIES", "ModelDescriptionError"]
+__all__ = ["model_description_xml", "start_text", "LOG_CATEGORIES", "ModelDescriptionError"]
 
 #: (name, description) of the log categories every FMU declares (pythonfmu's, which its binary uses).
 LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
@@ -36,7 +36,8 @@ def _bool(v: bool) -> str:
     return "true" if v else "false"
 
 
-def _start(v: Variable) -> str:
+def start_text(v: Variable) -> str:
+    """A variable's start value as the modelDescription writes it (Reals with repr: exact round trip)."""
     if v.type == "Real":
         return repr(float(v.start))  # type: ignore[arg-type]
     if v.type == "Boolean":
@@ -113,7 +114,7 @@ def model_description_xml(interface: Interface, *, guid: str, generation_tool: s
         if v.unit is not None:
             typ.set("unit", v.unit)
         if v.start is not None:
-            typ.set("start", _start(v))
+            typ.set("start", start_text(v))
         if v.derivative_of is not None:
             typ.set("derivative", str(index[v.derivative_of]))
 
@@ -143,10 +144,7 @@ def model_description_xml(interface: Interface, *, guid: str, generation_tool: s
         el = ET.SubElement(ms, "Derivatives")
         for v in derivatives:
             unknown(el, v, v.dependencies, step_known, "derivative")
-    initial = [v for v in interface.variables
-               if (v.causality == "output" and v.initial in ("calculated", "approx"))
-               or v.causality == "calculatedParameter"
-               or ((v.name in states or v.derivative_of is not None) and v.initial in ("calculated", "approx"))]
+    initial = interface.initial_unknowns
     if initial:
         el = ET.SubElement(ms, "InitialUnknowns")
         for v in initial:  # already in index order, as FMI 2.0 requires

@@ -270,7 +270,7 @@ def _run(store: Store, spec: SweepSpec, designs: Mapping[str, Design], points: n
     fmu_data: dict[str, bytes] = {}
     if settings.engine == "fmu" and pending:
         if fmus is None:
-            from ..fmu_build import build_all
+            from ..fmu.build import build_all
 
             fmus = build_all(store.out / "fmu", designs, params=next(iter(designs.values())).params)
         fmu_data = _fmu_bytes(fmus, names)

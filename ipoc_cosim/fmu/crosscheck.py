@@ -33,9 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .cosim.recorder import read_csv, write_csv
-from .design import Design
-from .params import PAPER, Params
+from ..cosim.recorder import read_csv, write_csv
+from ..design import Design
+from ..params import PAPER, Params
+from .interface import controller_model_name
 
 __all__ = ["CrossCheck", "DEFAULT_STOP", "DEFAULT_STEP", "force_profile", "plant_case", "controller_case",
            "write_crosscheck", "read_crosscheck", "files_of"]
@@ -69,7 +70,7 @@ class CrossCheck:
 
     def write(self, folder: "str | os.PathLike[str]") -> dict[str, Path]:
         """Write the files into ``folder`` (atomically): {"opt": ..., "ref": ..., "in": ...}."""
-        from .atomic import atomic_write_text
+        from ..atomic import atomic_write_text
 
         folder = Path(folder)
         names = files_of(folder, self.model_name)
@@ -115,7 +116,7 @@ def plant_case(params: Params | None = None, x0: Iterable[float] | None = None, 
 
     params, x0 and h_max [s] must be the FMU's start values (defaults: the paper preset, its x0, 1 ms).
     """
-    from .plant import rk4_step_scalar, substeps
+    from ..plant import rk4_step_scalar, substeps
 
     p = params or PAPER.params
     state = tuple(float(v) for v in (PAPER.x0 if x0 is None else x0))
@@ -138,9 +139,8 @@ def controller_case(design: Design, model_name: str | None = None, *, start_time
                     stop_time: float = DEFAULT_STOP, step: float = DEFAULT_STEP) -> CrossCheck:
     """A controller FMU's experiment: its design's closed loop from design.x0 (else the paper's x0) as inputs;
     reference u, V, in_box."""
-    from .fmu_build import controller_model_name
-    from .pdc import lyapunov_scalar, pdc_scalar
-    from .reference import sampled
+    from ..pdc import lyapunov_scalar, pdc_scalar
+    from ..reference import sampled
 
     t = _grid(start_time, stop_time, step)
     x0 = design.x0 if len(design.x0) == 4 else PAPER.x0
@@ -166,7 +166,7 @@ def controller_case(design: Design, model_name: str | None = None, *, start_time
 def write_crosscheck(fmus: Mapping[str, "str | os.PathLike[str]"], designs: Mapping[str, Design],
                      params: Params | None = None, h_max: float = 1e-3,
                      x0: Iterable[float] | None = None) -> dict[str, dict[str, Path]]:
-    """Write every FMU's artefacts beside it. ``fmus`` as returned by :func:`ipoc_cosim.fmu_build.build_all`
+    """Write every FMU's artefacts beside it. ``fmus`` as returned by :func:`ipoc_cosim.fmu.build.build_all`
     ("plant" and the design keys); the plant's params/h_max/x0 are its start values. Returns key -> files."""
     out: dict[str, dict[str, Path]] = {}
     for key, fmu in fmus.items():

@@ -1,7 +1,7 @@
 """What the pythonfmu slaves of ipoc_cosim's FMUs (``IpocPlant``, the PDC controllers) share: setup, the FMI
 state, error reporting and the workaround for pythonfmu 0.7's reference-count bug on exceptions.
 
-``ipoc_cosim.fmu_build`` bundles this file in every FMU's ``resources/`` as ``_ipoc_fmu_support_<8 hex of its
+``ipoc_cosim.fmu.pythonfmu`` bundles this file in every FMU's ``resources/`` as ``_ipoc_fmu_support_<8 hex of its
 SHA-256>`` (same content, same name: FMUs share it safely in one process, different versions never collide) and
 writes that name into the slave script's ``SUPPORT``. It is one plain module: once imported it no longer needs
 its file, so the extraction folder of the FMU that imported it first may be deleted.
@@ -18,8 +18,10 @@ no other way to report an error from Python). A slave logs the reason first thro
 the 0.7 wrapper wrongly drops on an exception (:func:`give_back_references`), so errors never crash the host.
 
 A slave using this module calls :func:`initialize` from its ``__init__`` (which sets ``_mode``, ``_error``,
-``_wrapped`` and calls the slave's ``_setup(cfg)``) and provides ``_leave_initialization()`` (its checks and
-caching on fmi2ExitInitializationMode).
+``_wrapped`` and calls the slave's ``_setup(cfg)``), registers its variables from the interface table the builder
+wrote into its configuration (:func:`register_table`: ``ipoc_cosim.fmu.interface`` is the one source of names,
+causalities and start values) and provides ``_leave_initialization()`` (its checks and caching on
+fmi2ExitInitializationMode).
 No module-level mutable state: everything lives on the instance.
 """
 from __future__ import annotations
@@ -30,25 +32,14 @@ import json
 import os
 import sys
 from types import ModuleType
-from typing import Any, Callable, NoReturn, Sequence
-from xml.etree.ElementTree import Element
+from typing import Any, Callable, Mapping, NoReturn, Sequence
 
-from pythonfmu import Fmi2Slave, Real
+from pythonfmu import Boolean, Fmi2Slave, Real, String
 from pythonfmu.default_experiment import DefaultExperiment
-from pythonfmu.enums import Fmi2Status
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 
 #: FMI states of a slave (``_mode``).
 INSTANTIATED, INITIALIZATION, STEPPING = 0, 1, 2
-
-
-class ExactReal(Real):
-    """A Real whose start value is written with repr() (shortest round-trip) instead of pythonfmu's .16g."""
-
-    def to_xml(self) -> Element:
-        node = super().to_xml()
-        if self.start is not None:
-            node.find("Real").set("start", repr(float(self.start)))
-        return node
 
 
 class SlaveError(RuntimeError):
@@ -108,13 +99,44 @@ def initialize(slave: Fmi2Slave, kwargs: dict[str, Any], config: str, descriptio
         raise
 
 
-def register_reals(slave: Fmi2Slave, specs: Sequence[tuple], values: list[float]) -> None:
-    """Register one :class:`ExactReal` per (name, causality, variability, initial, description) of ``specs``,
-    value reference = position, read from ``values`` and written through ``slave.set_real``."""
-    for vr, (name, causality, variability, initial, description) in enumerate(specs):
-        slave.register_variable(ExactReal(
-            name, causality=causality, variability=variability, initial=initial, description=description,
-            getter=(lambda i=vr: values[i]), setter=(lambda v, i=vr: slave.set_real([i], [v]))))
+def register_table(slave: Fmi2Slave, table: Sequence[Sequence[Any]]) -> None:
+    """Register the FMU's variables from the builder's copy of its interface table (``ipoc_cosim.fmu.interface``):
+    rows ``[name, type, causality, variability, initial, start, description]``, value reference = row index,
+    Reals first, then Booleans, then Strings.
+
+    Sets the slave's values by type: ``_r`` (Reals), ``_b`` (Booleans), ``_s`` (Strings), each from the start
+    values (0.0 / False / "" where there is none), and ``_n_real``, ``_n_bool``. The getters read those lists
+    and the setters go through the slave's own ``set_real``/``set_boolean``/``set_string`` (pythonfmu uses
+    them only to write the modelDescription at build time, which the builder replaces by the table's).
+    """
+    slave._r, slave._b, slave._s = [], [], []
+    lists = {"Real": (slave._r, Real, 0.0, "set_real"), "Boolean": (slave._b, Boolean, False, "set_boolean"),
+             "String": (slave._s, String, "", "set_string")}
+    for vr, (name, kind, causality, variability, initial, start, description) in enumerate(table):
+        values, cls, default, setter = lists[kind]
+        j = len(values)
+        values.append(default if start is None else type(default)(start))
+        slave.register_variable(cls(
+            name, causality=Fmi2Causality[causality], variability=Fmi2Variability[variability],
+            initial=None if initial is None else Fmi2Initial[initial], description=description,
+            getter=(lambda v=values, i=j: v[i]),
+            setter=None if variability == "constant" else
+            (lambda x, i=vr, f=setter: getattr(slave, f)([i], [x]))), nested=False)
+    slave._n_real, slave._n_bool = len(slave._r), len(slave._b)
+
+
+def check_layout(slave: Fmi2Slave, table: Sequence[Sequence[Any]], expected: Mapping[int, str],
+                 n_real: int | None = None) -> None:
+    """Raise ValueError unless the table names the variable ``expected[vr]`` at each value reference the slave's
+    code relies on, and has ``n_real`` Reals if given (a template and an interface table that drifted apart)."""
+    bad = [(vr, name, table[vr][0] if vr < len(table) else None) for vr, name in expected.items()
+           if vr >= len(table) or table[vr][0] != name]
+    reals = sum(1 for row in table if row[1] == "Real")
+    if n_real is not None and reals != n_real:
+        bad.append(("number of Reals", n_real, reals))
+    if bad:
+        raise ValueError(f"{slave.modelName}: the interface table does not match the slave's value references "
+                         f"(vr, expected, found): {bad[:5]}")
 
 
 # ---- errors -----------------------------------------------------------------------------------------------

@@ -1,0 +1,150 @@
+"""Build the plant FMU ``IpocPlant`` and one PDC controller FMU per design, with the pythonfmu backend, the
+native (C) backend or both, validate them and write their cross-check artefacts.
+
+Layout of ``dest_dir`` (``build_all``)::
+
+    IpocPlant.fmu  PdcTheorem1.fmu ...         pythonfmu FMUs (backend "pythonfmu" or "both")
+    PdcTheorem1.json ...                       each design beside its controller
+    IpocPlant_ref.csv, _in.csv, _ref.opt ...   cross-check artefacts beside each FMU
+    native/IpocPlant.fmu native/Pdc... .fmu    native FMUs (backend "native" or "both"), same names, and their
+                                               design JSON and cross-check artefacts
+
+The native backend is :func:`ipoc_cosim.fmu.native.build_native_fmu`, imported only when asked for.
+"""
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+from typing import Iterable, Literal, Mapping
+
+from ..design import Design
+from ..params import PAPER, Params
+from .errors import FmuBuildError
+from .interface import Interface, check_model_name, controller_interface, controller_model_name, plant_interface
+
+__all__ = ["BACKENDS", "NATIVE_SUBDIR", "Backend", "build_fmu", "build_plant_fmu", "build_controller_fmu",
+           "build_all"]
+
+Backend = Literal["pythonfmu", "native", "both"]
+BACKENDS: tuple[str, ...] = ("pythonfmu", "native", "both")
+#: Sub-folder of dest_dir the native FMUs go to (their names are the pythonfmu FMUs').
+NATIVE_SUBDIR = "native"
+
+log = logging.getLogger(__name__)
+
+
+def _check_backend(backend: str) -> str:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    return backend
+
+
+def _native_builder():
+    try:
+        from .native import build_native_fmu
+    except ImportError as exc:
+        raise FmuBuildError(f"the native FMU backend is not available in this installation ({exc})") from None
+    return build_native_fmu
+
+
+def build_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *, backend: str = "pythonfmu",
+              validate: bool = True) -> Path:
+    """Build ``interface``'s FMU with one backend ("pythonfmu" or "native") into ``dest_dir/<model_name>.fmu``.
+
+    ``validate`` runs :func:`.validate.validate_fmu` against the interface and raises :class:`FmuBuildError`
+    on a problem (the pythonfmu backend before the FMU is moved into place).
+    """
+    from .validate import validate_fmu
+
+    if _check_backend(backend) == "both":
+        raise ValueError("build_fmu builds with one backend: 'pythonfmu' or 'native'")
+    dest_dir = Path(dest_dir)
+    if backend == "pythonfmu":
+        from .pythonfmu import build_pythonfmu_fmu
+
+        return build_pythonfmu_fmu(interface, dest_dir, check=validate_fmu if validate else None)
+    path = Path(_native_builder()(interface, dest_dir))
+    if validate:
+        problems = validate_fmu(path, interface)
+        if problems:
+            raise FmuBuildError(f"{interface.model_name} (native): the built FMU fails validation:\n  - "
+                                + "\n  - ".join(problems))
+    return path
+
+
+def build_plant_fmu(dest_dir: "str | os.PathLike[str]", *, h_max: float = 1e-3, params: Params | None = None,
+                    x0: Iterable[float] | None = None, validate: bool = True, backend: str = "pythonfmu") -> Path:
+    """Build ``dest_dir/IpocPlant.fmu``.
+
+    h_max: default of the sub-step bound (s, > 0); params: start values of m0, m1, l, g (default: the paper
+    preset, g = 9.81 m/s^2); x0: start values of x_d0, dx_d0, phi0, dphi0 (default: the paper's
+    (0, 0, pi/6, 0)). ``validate`` raises :class:`FmuBuildError` on a problem.
+    """
+    params = params if params is not None else PAPER.params
+    iface = plant_interface(params, tuple(PAPER.x0 if x0 is None else x0), h_max)
+    return build_fmu(iface, dest_dir, backend=backend, validate=validate)
+
+
+def build_controller_fmu(design: Design, dest_dir: "str | os.PathLike[str]", *, model_name: str | None = None,
+                         validate: bool = True, backend: str = "pythonfmu") -> Path:
+    """Build ``dest_dir/<model_name>.fmu``, the PDC controller of ``design`` with its gains baked in.
+
+    model_name defaults to :func:`.interface.controller_model_name` (theorem1 -> PdcTheorem1, theorem2 ->
+    PdcTheorem2, lqr -> PdcLqr). ``validate`` raises :class:`FmuBuildError` on a problem.
+    """
+    return build_fmu(controller_interface(design, model_name), dest_dir, backend=backend, validate=validate)
+
+
+def _model_names(designs: Mapping[str, Design]) -> dict[str, str]:
+    if not designs:
+        raise ValueError("designs must contain at least one Design")
+    names: dict[str, str] = {}
+    for key, design in designs.items():
+        if not isinstance(design, Design):
+            raise TypeError(f"designs[{key!r}] must be a Design, got {type(design).__name__}")
+        name = check_model_name(controller_model_name(design))
+        if name in names.values():
+            other = next(k for k, v in names.items() if v == name)
+            raise ValueError(f"designs {other!r} and {key!r} would both build {name}.fmu: give them distinct "
+                             f"names (Design.options['name'])")
+        names[key] = name
+    return names
+
+
+def build_all(dest_dir: "str | os.PathLike[str]", designs: Mapping[str, Design], *, h_max: float = 1e-3,
+              params: Params | None = None, validate: bool = True, crosscheck: bool = True,
+              backend: str = "pythonfmu") -> dict[str, Path]:
+    """Build the plant FMU and one controller FMU per design; write each design's JSON beside its controller.
+
+    Returns {"plant": .../IpocPlant.fmu, <key>: .../<ModelName>.fmu for each key of ``designs``}; with
+    backend "native" the FMUs are in ``dest_dir/native/``; with "both" the pythonfmu ones as above plus the
+    native ones under the keys ``"native/plant"``, ``"native/<key>"``. Model names come from
+    :func:`.interface.controller_model_name` and must be distinct. The plant's start values default to the first
+    design's plant parameters (else the paper preset). ``crosscheck`` also writes each FMU's cross-check
+    artefacts beside it (``<Model>_ref.opt``, ``<Model>_ref.csv``, ``<Model>_in.csv``; see :mod:`.crosscheck`).
+    """
+    _check_backend(backend)
+    names = _model_names(designs)
+    if params is None:
+        params = next(iter(designs.values())).params
+    plant = plant_interface(params, PAPER.x0, h_max)
+    controllers = {key: controller_interface(design, names[key]) for key, design in designs.items()}
+    backends = ("pythonfmu", "native") if backend == "both" else (backend,)
+    if "native" in backends:
+        _native_builder()  # an unavailable backend fails before anything is built
+
+    out: dict[str, Path] = {}
+    for b in backends:
+        dest = Path(dest_dir) / (NATIVE_SUBDIR if b == "native" else "")
+        built = {"plant": build_fmu(plant, dest, backend=b, validate=validate)}
+        for key, design in designs.items():
+            built[key] = build_fmu(controllers[key], dest, backend=b, validate=validate)
+            design.save(dest / f"{names[key]}.json")
+        if crosscheck:
+            from .crosscheck import write_crosscheck
+
+            write_crosscheck(built, designs, params=params, h_max=h_max)
+        prefix = f"{NATIVE_SUBDIR}/" if backend == "both" and b == "native" else ""
+        out.update({prefix + k: p for k, p in built.items()})
+    return out

@@ -1,0 +1,317 @@
+"""Checks of a built FMU: fmpy's validator, the modelDescription against its interface table, a binary for
+this platform, the pythonfmu-specific resources (pythonfmu FMUs only), and fmu-manipulation-toolbox's checker.
+
+:func:`validate_fmu` returns the problems found as one-line strings (empty list: none), as
+``fmpy.validation`` does. Without an interface it infers the one an FMU built here would have from the FMU's
+own start values (the plant's parameters, a controller's gains and metadata) and compares everything else.
+"""
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+from typing import Any, Mapping
+
+from .bundling import KERNEL_FILES, KERNEL_PREFIX, SUPPORT_PREFIX, kernel_digest
+from .interface import (DEFAULT_EXPERIMENT, PLANT_MODEL_NAME, STATE_NAMES, Interface, controller_interface_from_values,
+                        plant_interface)
+from .model_description import start_text
+
+__all__ = ["validate_fmu", "interface_of", "compare_with_interface", "platform_binary", "fmutool_check"]
+
+_CLASS_LINE = re.compile(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", re.M)  # what pythonfmu's C++ loader looks for
+
+
+def platform_binary(model_identifier: str) -> str:
+    """The archive path of the FMU's shared library for the platform this runs on, e.g.
+    ``binaries/linux64/IpocPlant.so``."""
+    from fmpy import platform, sharedLibraryExtension
+
+    return f"binaries/{platform}/{model_identifier}{sharedLibraryExtension}"
+
+
+def validate_fmu(path: "str | os.PathLike[str]", interface: Interface | None = None) -> list[str]:
+    """Problems found in an FMU built here (empty list: none).
+
+    Runs ``fmpy.validation.validate_fmu``; compares the modelDescription with ``interface`` (default: the one
+    inferred by :func:`interface_of`; then the model description text and start values are taken as they are),
+    checks needsExecutionTool="false", the DefaultExperiment 0-20 s / 1 ms, a binary for this platform for each
+    of CoSimulation and ModelExchange, and, for a pythonfmu FMU (``resources/slavemodule.txt``), the slave module
+    and class its loader looks for and the bundled kernel package and support module (named by the hash of
+    their content).
+    """
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu as fmpy_validate
+
+    path = Path(path)
+    if not path.is_file():
+        return [f"{path}: no such file"]
+    if not zipfile.is_zipfile(path):
+        return [f"{path}: not an FMU (not a zip archive)"]
+    problems = [f"fmpy: {p}" for p in fmpy_validate(str(path))]
+    try:
+        md = read_model_description(str(path), validate=False)
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+            resources = {n: zf.read(n) for n in names if n.startswith("resources/") and not n.endswith("/")}
+    except Exception as exc:  # unreadable archive or XML
+        return problems + [f"cannot read {path}: {exc}"]
+
+    kinds = [k for k in (md.coSimulation, md.modelExchange) if k is not None]
+    if not kinds:
+        return problems + ["neither a co-simulation nor a model-exchange FMU"]
+    for k in kinds:
+        if k.needsExecutionTool:
+            problems.append(f'{type(k).__name__} must have needsExecutionTool="false"')
+        if k.modelIdentifier != md.modelName:
+            problems.append(f"modelIdentifier {k.modelIdentifier!r} differs from modelName {md.modelName!r}")
+        binary = platform_binary(k.modelIdentifier)
+        if binary not in names:
+            problems.append(f"no binary for this platform: {binary} is missing")
+    de = md.defaultExperiment
+    if de is None or tuple(float(v) if v is not None else None
+                           for v in (de.startTime, de.stopTime, de.stepSize)) != DEFAULT_EXPERIMENT:
+        t0, t1, dt = DEFAULT_EXPERIMENT
+        problems.append(f"DefaultExperiment must be start {t0:g} s, stop {t1:g} s, step {dt:g} s")
+
+    if interface is None:
+        try:
+            interface = interface_of(md)
+        except ValueError as exc:
+            return problems + [str(exc)]
+        problems += compare_with_interface(md, interface, starts=False)
+    else:
+        problems += compare_with_interface(md, interface, starts=True)
+    if "resources/slavemodule.txt" in names:
+        problems += _pythonfmu_checks(md.modelName, resources)
+    return problems
+
+
+# ---- the interface an FMU should have ----------------------------------------------------------------------
+def _starts(md: Any) -> dict[str, Any]:
+    return {v.name: v.start for v in md.modelVariables}
+
+
+def interface_of(md: Any) -> Interface:
+    """The interface an FMU of this project with the model description ``md`` (fmpy's) should have, built from
+    its own start values (a variable that is missing takes a placeholder: the comparison reports it).
+    ValueError if it is neither the plant nor a controller, or its start values cannot make one."""
+    by_name = {v.name: v for v in md.modelVariables}
+    start = _starts(md)
+    u = by_name.get("u")
+
+    def real(name: str, default: float) -> float:
+        try:
+            return float(start[name]) if start.get(name) is not None else default
+        except ValueError:
+            raise ValueError(f"start value of {name} is not a number: {start[name]!r}") from None
+
+    if md.modelName == PLANT_MODEL_NAME and u is not None and u.causality == "input":
+        from ..params import Params
+
+        d = Params()
+        try:
+            params = Params(m0=real("m0", d.m0), m1=real("m1", d.m1), l=real("l", d.l), g=real("g", d.g))
+            return plant_interface(params, [real(f"{n}0", 0.0) for n in STATE_NAMES], real("h_max", 1e-3))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"plant FMU: {exc}") from None
+    if u is None or u.causality != "output":
+        raise ValueError("neither the plant FMU (input u) nor a controller FMU (output u) of ipoc_cosim")
+    try:
+        K = [[real(f"K[{r},{c}]", 0.0) for c in range(1, 5)] for r in range(1, 17)]
+        bounds = [[real(f"s_min[{k}]", 0.0), real(f"s_max[{k}]", 1.0)] for k in range(1, 5)]
+        Q = [[real(f"Q[{i},{j}]", float(i == j)) for j in range(1, 5)] for i in range(1, 5)]
+        meta: dict[str, object] = {n: real(n, 0.0) for n in ("alpha", "lambda", "mu", "certificate_margin")
+                                   if n in start}
+        meta["region"] = start.get("region") in (True, "true", "1")
+        meta["theorem"], meta["variant"] = str(start.get("theorem") or ""), str(start.get("variant") or "")
+        return controller_interface_from_values(md.modelName, md.description or "-", K=K, bounds=bounds, Q=Q,
+                                                m0=real("m0", 1.5), m1=real("m1", 0.3), phi_max=real("phi_max", 1.0),
+                                                dphi_max=real("dphi_max", 1.0), metadata=meta)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"controller FMU: {exc}") from None
+
+
+def _start_text(v: Any) -> str | None:
+    if v.start is None:
+        return None
+    if v.type == "Real":
+        return repr(float(v.start))
+    if v.type == "Boolean":
+        return "true" if v.start in (True, "true", "1") else "false"
+    return str(v.start)
+
+
+def compare_with_interface(md: Any, interface: Interface, *, starts: bool = True) -> list[str]:
+    """Differences between a model description (fmpy's) and ``interface``: the variables (order = value
+    reference, type, causality, variability, initial, unit, description, derivative, and start values if
+    ``starts``), the unit definitions, ModelStructure's Outputs, Derivatives and InitialUnknowns with their
+    dependencies, and (if ``starts``) the model's description."""
+    problems: list[str] = []
+    if md.modelName != interface.model_name:
+        problems.append(f"modelName is {md.modelName!r}, expected {interface.model_name!r}")
+    if starts and md.description != interface.description:
+        problems.append("the model description differs from the interface's")
+    got = {v.name: v for v in md.modelVariables}
+    missing = [v.name for v in interface.variables if v.name not in got]
+    if missing:
+        problems.append(f"{interface.kind} FMU lacks the variable{'s' if len(missing) > 1 else ''} "
+                        f"{', '.join(missing)}")
+    extra = [n for n in got if n not in interface]
+    if extra:
+        problems.append(f"unexpected variables: {extra}")
+    for vr, want in enumerate(interface.variables):
+        v = got.get(want.name)
+        if v is None:
+            continue
+        where = f"variable {want.name}"
+        initial = "exact" if want.causality == "input" else want.initial  # fmpy fills in FMI's default
+        for attr, have, expected in (("value reference", v.valueReference, vr), ("type", v.type, want.type),
+                                     ("causality", v.causality, want.causality),
+                                     ("variability", v.variability, want.variability),
+                                     ("initial", v.initial, initial)):
+            if have != expected:
+                problems.append(f"{where} has {attr} {have!r}, expected {expected!r}")
+        if v.unit != want.unit:
+            problems.append(f"{where} has no unit, expected {want.unit!r}" if v.unit is None else
+                            f"{where} has unit {v.unit!r}, expected {want.unit!r}")
+        if v.description != want.description:
+            problems.append(f"{where} has the description {v.description!r}, expected {want.description!r}")
+        derivative = v.derivative.name if v.derivative is not None else None
+        if derivative != want.derivative_of:
+            problems.append(f"{where} is the derivative of {derivative!r}, expected {want.derivative_of!r}")
+        if starts:
+            expected = start_text(want) if want.start is not None else None
+            if _start_text(v) != expected:
+                problems.append(f"{where} has start {v.start!r}, expected {expected!r}")
+
+    units = {u.name: {b: getattr(u.baseUnit, b) for b in ("kg", "m", "s", "rad")
+                      if u.baseUnit is not None and getattr(u.baseUnit, b)} for u in md.unitDefinitions}
+    for unit in interface.units:
+        if unit.name not in units:
+            problems.append(f"unit {unit.name!r} has no definition")
+        elif units[unit.name] != unit.exponents:
+            problems.append(f"unit {unit.name!r} is defined as {units[unit.name]}, expected {unit.exponents}")
+
+    def deps(unknowns: Any) -> dict[str, list[str] | None]:
+        return {u.variable.name: (sorted(d.name for d in u.dependencies) if u.dependencies is not None else None)
+                for u in unknowns}
+
+    def compare(what: str, have: Mapping[str, list[str] | None], want: Mapping[str, list[str] | None]) -> None:
+        if set(have) != set(want):
+            problems.append(f"ModelStructure/{what} lists {sorted(have)}, expected {sorted(want)}")
+        for name in set(have) & set(want):
+            if have[name] != want[name]:
+                shown = have[name] if have[name] is not None else "none"
+                problems.append(f"{what} entry of {name} must declare dependencies on {want[name] or 'nothing'}, "
+                                f"got {shown}")
+
+    def table(variables: Any, attr: str) -> dict[str, list[str] | None]:
+        return {v.name: (sorted(getattr(v, attr)) if getattr(v, attr) is not None else None) for v in variables}
+
+    compare("Outputs", deps(md.outputs), table(interface.with_causality("output"), "dependencies"))
+    compare("Derivatives", deps(md.derivatives), table(interface.derivatives, "dependencies"))
+    compare("InitialUnknowns", deps(md.initialUnknowns), table(interface.initial_unknowns, "initial_dependencies"))
+    return problems
+
+
+# ---- pythonfmu FMUs ----------------------------------------------------------------------------------------
+def _pythonfmu_checks(model_identifier: str, files: Mapping[str, bytes]) -> list[str]:
+    """resources/: the slave module and its class line, the kernel package and the support module, each named
+    by the hash of its content."""
+    problems: list[str] = []
+    module = files.get("resources/slavemodule.txt", b"").decode().strip()
+    script = files.get(f"resources/{module}.py")
+    if not module or script is None:
+        return ["resources/slavemodule.txt does not name a slave module in resources/"]
+    text = script.decode("utf-8")
+    m = _CLASS_LINE.search(text)
+    if m is None or m.group(1) != model_identifier:
+        problems.append(f"the slave module's first Fmi2Slave class is {m.group(1) if m else None!r}, "
+                        f"expected {model_identifier!r}")
+    km = re.search(rf"^KERNELS = '({KERNEL_PREFIX}[0-9a-f]{{8}})'$", text, re.M)
+    if km is None:
+        problems.append("the slave module does not name a bundled kernel package")
+    else:
+        pkg = km.group(1)
+        kernel_files = {n: files.get(f"resources/{pkg}/{n}") for n in KERNEL_FILES}
+        absent = [n for n, data in kernel_files.items() if data is None]
+        if absent:
+            problems.append(f"resources/{pkg}/{absent[0]} is missing")
+        elif KERNEL_PREFIX + kernel_digest(kernel_files) != pkg:  # type: ignore[arg-type]
+            problems.append(f"the kernel package {pkg} does not match the hash of its content")
+        if f"resources/{pkg}/__init__.py" not in files:
+            problems.append(f"resources/{pkg}/__init__.py is missing")
+    sm = re.search(rf"^SUPPORT = '({SUPPORT_PREFIX}[0-9a-f]{{8}})'$", text, re.M)
+    if sm is None:
+        problems.append("the slave module does not name a bundled support module")
+    else:
+        data = files.get(f"resources/{sm.group(1)}.py")
+        if data is None:
+            problems.append(f"resources/{sm.group(1)}.py is missing")
+        elif f"{SUPPORT_PREFIX}{hashlib.sha256(data).hexdigest()[:8]}" != sm.group(1):
+            problems.append(f"the support module {sm.group(1)} does not match the hash of its content")
+    return problems
+
+
+# ---- fmu-manipulation-toolbox ------------------------------------------------------------------------------
+def fmutool_check(path: "str | os.PathLike[str]", *, cli: bool = False) -> list[str]:
+    """Errors reported by fmu-manipulation-toolbox's checks (``fmutool -input X.fmu -check``); [] if none.
+
+    By default runs the same checkers in-process through its Python API (collecting ERROR log records);
+    ``cli=True`` runs the ``fmutool`` console script instead and also reports a non-zero exit code.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return [f"{path}: no such file"]
+    if cli:
+        return _fmutool_cli(path)
+    try:
+        from fmu_manipulation_toolbox.checker import get_checkers
+        from fmu_manipulation_toolbox.operations import FMU, FMUError, OperationError
+    except ImportError as exc:
+        return [f"fmu-manipulation-toolbox is not installed: {exc}"]
+
+    class _Collect(logging.Handler):
+        def __init__(self) -> None:
+            super().__init__(level=logging.ERROR)
+            self.messages: list[str] = []
+
+        def emit(self, record: logging.LogRecord) -> None:
+            self.messages.append(record.getMessage())
+
+    logger = logging.getLogger("fmu_manipulation_toolbox")
+    handler = _Collect()
+    logger.addHandler(handler)
+    old_propagate = logger.propagate
+    logger.propagate = False
+    try:
+        with FMU(str(path)) as fmu:
+            for checker in get_checkers():
+                fmu.apply_operation(checker(), None)
+    except (FMUError, OperationError) as exc:
+        handler.messages.append(f"fmutool: {getattr(exc, 'reason', exc)}")
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = old_propagate
+    return [f"fmutool: {m}" if not m.startswith("fmutool: ") else m for m in handler.messages]
+
+
+def _fmutool_cli(path: Path) -> list[str]:
+    exe = Path(sys.executable).with_name("fmutool")
+    cmd = [str(exe)] if exe.exists() else ([shutil.which("fmutool")] if shutil.which("fmutool") else None)
+    if cmd is None:
+        return ["fmutool console script not found"]
+    proc = subprocess.run(cmd + ["-input", str(path), "-check"], capture_output=True, text=True, timeout=120)
+    strip = re.compile(r"\x1b\[[0-9;]*m")
+    lines = [strip.sub("", ln).strip() for ln in (proc.stdout + proc.stderr).splitlines()]
+    problems = [f"fmutool: {ln}" for ln in lines if ln.startswith(("ERROR", "CRITICAL", "FATAL"))]
+    if proc.returncode != 0:
+        problems.append(f"fmutool exited with code {proc.returncode}")
+    return problems
