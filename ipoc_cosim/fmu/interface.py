@@ -7,7 +7,7 @@ Booleans, then Strings: what the pythonfmu FMUs have always had). ``dependencies
 dependencies of outputs and derivatives (ModelStructure Outputs/Derivatives: inputs, and states for Model
 Exchange); ``initial_dependencies`` those at initialization (InitialUnknowns: inputs and exact parameters).
 
-Run ``python -m ipoc_cosim.fmu.interface --markdown`` for the reference tables (``docs/fmus.md``).
+``python -m ipoc_cosim.fmu --markdown`` prints the reference tables (``docs/fmus.md``, see :mod:`.docs`).
 """
 from __future__ import annotations
 
@@ -476,3 +476,4 @@ def controller_interface_from_values(model_name: str, description: str, *, K: Se
                  "T–S model variant the design was made on: exact or paper (informational)"),
     ]
     return Interface("pdc", model_name, description, tuple(variables), _units(variables, q_units))
+
