@@ -8,9 +8,9 @@ its file, so the extraction folder of the FMU that imported it first may be dele
 
 The slave class stays in the slave script and subclasses ``Fmi2Slave`` directly (what pythonfmu's loader and
 builder look for); the class decorator :func:`fmu_slave` gives it the shared methods. Apart from
-:func:`get_real` (the plant's fmi2GetReal, plain list code) only cold paths live here: instantiation, errors,
-refused calls; the slaves' own per-step code (setReal, doStep, the controller's lazy outputs) stays in the
-slave scripts.
+:func:`get_real` (fmi2GetReal on the slave's value list, plain list code) only cold paths live here:
+instantiation, the variable registration from the interface table, errors, refused calls; the slaves' own
+per-step code (setReal, doStep, the controller's lazy outputs) stays in the slave scripts.
 
 Errors: pythonfmu turns any Python exception into an FMI error status (fmi2Fatal in pythonfmu 0.7, which has
 no other way to report an error from Python). A slave logs the reason first through pythonfmu's logger
