@@ -4,8 +4,9 @@ validator read.
 An :class:`Interface` is one FMU: its model name, description, unit definitions and the tuple of
 :class:`Variable` rows. The value reference of a variable is its index in that tuple (Reals first, then
 Booleans, then Strings: what the pythonfmu FMUs have always had). ``dependencies`` are the step-mode
-dependencies of outputs and derivatives (ModelStructure Outputs/Derivatives: inputs, and states for Model
-Exchange); ``initial_dependencies`` those at initialization (InitialUnknowns: inputs and exact parameters).
+dependencies of outputs and derivatives (ModelStructure Outputs/Derivatives; FMI 2.0's knowns there: inputs
+and continuous states); ``initial_dependencies`` those at initialization (InitialUnknowns: inputs, parameters
+and states with initial exact).
 
 ``python -m ipoc_cosim.fmu --markdown`` prints the reference tables (``docs/fmus.md``, see :mod:`.docs`).
 """
