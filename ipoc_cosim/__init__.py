@@ -30,7 +30,7 @@ _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("theorem1", "theorem2", "max_alpha"), "lmi"),  # PDC design from LMIs
     "lqr": "lqr",                                                  # the LQR baseline (a Design too)
     "Design": "design",                                            # gains, certificate, JSON round trip
-    "build_all": "fmu_build",                                      # plant + controller FMUs
+    "build_all": "fmu",                                            # plant + controller FMUs
     "closed_loop_system": "closed_loop",                           # two FMUs -> a System
     **dict.fromkeys(("System", "Master", "simulate"), "cosim"),    # the FMI 2.0 co-simulation master
     "load_system": "ssp",                                          # a system file: JSON or SSP 1.0

@@ -13,12 +13,13 @@ from ipoc_cosim.errors import InputError, RunError
 
 # Classes in files owned by another branch at the time of writing (fmu-core: fmu_build.py); the lead re-bases
 # them after the merge and empties this set.
-NOT_YET_REBASED = {"ipoc_cosim.fmu_build.FmuBuildError"}
+NOT_YET_REBASED: set[str] = set()
 
 
 def _package_modules() -> list[str]:
     names = [ipoc_cosim.__name__]
-    names += [m.name for m in pkgutil.walk_packages(ipoc_cosim.__path__, prefix=ipoc_cosim.__name__ + ".")]
+    names += [m.name for m in pkgutil.walk_packages(ipoc_cosim.__path__, prefix=ipoc_cosim.__name__ + ".")
+              if not m.name.endswith(".__main__")]  # running a __main__ is running a command
     return sorted(names)
 
 

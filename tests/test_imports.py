@@ -20,9 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "ipoc_cosim"
 
 # Cycles that live in files owned by another branch; the lead empties this after the merge.
-KNOWN_CYCLES: set[frozenset[str]] = {
-    frozenset({"ipoc_cosim.crosscheck", "ipoc_cosim.fmu_build"}),  # dissolved by the ipoc_cosim/fmu/ move
-}
+KNOWN_CYCLES: set[frozenset[str]] = set()
 
 
 def _module_name(path: Path) -> str:
@@ -31,6 +29,8 @@ def _module_name(path: Path) -> str:
 
 
 MODULES: dict[str, Path] = {_module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+#: What can be imported without running a command (``python -m`` entry points run on import).
+IMPORTABLE = sorted(n for n in MODULES if not n.endswith(".__main__"))
 
 
 def _is_type_checking(node: ast.AST) -> bool:
@@ -135,7 +135,7 @@ def test_the_master_does_not_import_the_ssp_package():
 
 
 def test_every_module_imports_in_a_fresh_interpreter_in_a_random_order():
-    order = sorted(MODULES)
+    order = list(IMPORTABLE)
     seed = random.randrange(2**32)
     random.Random(seed).shuffle(order)
     code = "import importlib, sys\nfor name in sys.argv[1:]:\n    importlib.import_module(name)\n"
@@ -145,7 +145,7 @@ def test_every_module_imports_in_a_fresh_interpreter_in_a_random_order():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(MODULES))
+@pytest.mark.parametrize("name", IMPORTABLE)
 def test_each_module_imports_first(name):
     proc = subprocess.run([sys.executable, "-c", f"import {name}"], cwd=ROOT, capture_output=True, text=True,
                           timeout=300)
