@@ -10,6 +10,8 @@ import tempfile
 from pathlib import Path
 from typing import BinaryIO, Callable
 
+from .errors import InputError
+
 PathLike = "str | os.PathLike[str]"
 
 
@@ -72,22 +74,22 @@ def _check_creatable(folder: Path, what: str, path: Path) -> None:
     while not existing.exists() and existing != existing.parent:
         existing = existing.parent
     if not existing.is_dir():
-        raise ValueError(f"{what} {path}: cannot create its folder, {existing} is a file")
+        raise InputError(f"{what} {path}: cannot create its folder, {existing} is a file")
     if not os.access(existing, os.W_OK | os.X_OK):
-        raise ValueError(f"{what} {path}: folder {existing} is not writable")
+        raise InputError(f"{what} {path}: folder {existing} is not writable")
 
 
 def check_output_file(path: "str | os.PathLike[str]", what: str) -> Path:
     """Check that ``path`` can be written as a file (not a folder; its folder exists or can be created).
 
-    ``what`` names the option in the one-line ``ValueError`` (e.g. ``"--csv"``); returns ``Path(path)``.
+    ``what`` names the option in the one-line ``InputError`` (e.g. ``"--csv"``); returns ``Path(path)``.
     Nothing is created.
     """
     p = Path(path)
     if not str(path).strip():
-        raise ValueError(f"{what}: empty path")
+        raise InputError(f"{what}: empty path")
     if p.is_dir():
-        raise ValueError(f"{what} {p}: is a folder, expected a file name")
+        raise InputError(f"{what} {p}: is a folder, expected a file name")
     _check_creatable(p.parent if str(p.parent) else Path("."), what, p)
     return p
 
@@ -95,13 +97,13 @@ def check_output_file(path: "str | os.PathLike[str]", what: str) -> Path:
 def check_output_dir(path: "str | os.PathLike[str]", what: str) -> Path:
     """Check that ``path`` can be used as an output folder (an existing folder, or creatable; not a file).
 
-    ``what`` names the option in the one-line ``ValueError`` (e.g. ``"--out"``); returns ``Path(path)``.
+    ``what`` names the option in the one-line ``InputError`` (e.g. ``"--out"``); returns ``Path(path)``.
     Nothing is created.
     """
     p = Path(path)
     if not str(path).strip():
-        raise ValueError(f"{what}: empty path")
+        raise InputError(f"{what}: empty path")
     if p.exists() and not p.is_dir():
-        raise ValueError(f"{what} {p}: exists and is not a folder")
+        raise InputError(f"{what} {p}: exists and is not a folder")
     _check_creatable(p, what, p)
     return p

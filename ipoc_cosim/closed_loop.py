@@ -12,6 +12,7 @@ from typing import Mapping
 import numpy as np
 
 from .cosim import Connection, CosimResult, Instance, System
+from .errors import InputError
 from .params import STATE_NAMES
 
 PLANT, CONTROLLER = "plant", "controller"
@@ -32,13 +33,13 @@ def closed_loop_system(plant_fmu: "str | Path | bytes", controller_fmu: "str | P
 
 
 def x0_parameters(x0) -> dict[str, float]:
-    """Initial state (4,) → the plant FMU's start parameters. Raises ValueError unless 4 finite numbers."""
+    """Initial state (4,) → the plant FMU's start parameters. Raises InputError unless 4 finite numbers."""
     values = list(x0)
     if len(values) != len(STATE_NAMES):
-        raise ValueError(f"x0 needs {len(STATE_NAMES)} numbers ({', '.join(STATE_NAMES)}), got {len(values)}")
+        raise InputError(f"x0 needs {len(STATE_NAMES)} numbers ({', '.join(STATE_NAMES)}), got {len(values)}")
     if not all(isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
                and np.isfinite(v) for v in values):
-        raise ValueError(f"x0 must be 4 finite numbers, got {', '.join(map(str, values))}")
+        raise InputError(f"x0 must be 4 finite numbers, got {', '.join(map(str, values))}")
     return {f"{n}0": float(v) for n, v in zip(STATE_NAMES, values)}
 
 
@@ -55,13 +56,13 @@ def trajectory_columns(data: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def check_substeps(step: float, h_max: float, where: str = f"{PLANT}.h_max") -> int:
-    """The plant FMU integrates each step h by ceil(h / h_max) RK4 sub-steps: refuse (ValueError) more than
+    """The plant FMU integrates each step h by ceil(h / h_max) RK4 sub-steps: refuse (InputError) more than
     MAX_SUBSTEPS, which would run for hours without a word. Returns the count."""
     if not (isinstance(h_max, (int, float)) and math.isfinite(h_max) and h_max > 0):
-        raise ValueError(f"{where} must be a finite number > 0 s, got {h_max!r}")
+        raise InputError(f"{where} must be a finite number > 0 s, got {h_max!r}")
     n = math.ceil(step / h_max - 1e-9)
     if n > MAX_SUBSTEPS:
-        raise ValueError(f"{where}={h_max:g} s with a step of {step:g} s means {n:,} RK4 sub-steps per step "
+        raise InputError(f"{where}={h_max:g} s with a step of {step:g} s means {n:,} RK4 sub-steps per step "
                          f"(at most {MAX_SUBSTEPS:,}): raise h_max or shorten the step")
     return n
 

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .atomic import atomic_write_text
+from .errors import InputError
 from .lmi_blocks import Certificate
 from .memberships import BITS
 from .params import Box, Params
@@ -48,13 +49,13 @@ class Design:
 
     def __post_init__(self) -> None:
         if self.theorem not in THEOREMS:
-            raise ValueError(f"theorem must be one of {', '.join(THEOREMS)}, got {self.theorem!r}")
+            raise InputError(f"theorem must be one of {', '.join(THEOREMS)}, got {self.theorem!r}")
         for name, shape in (("K", (16, 4)), ("Z", (4, 4)), ("bounds", (4, 2))):
             arr = np.array(getattr(self, name), dtype=float)
             if arr.shape != shape:
-                raise ValueError(f"Design.{name} must have shape {shape}, got {arr.shape}")
+                raise InputError(f"Design.{name} must have shape {shape}, got {arr.shape}")
             if not np.all(np.isfinite(arr)):
-                raise ValueError(f"Design.{name} must be finite")
+                raise InputError(f"Design.{name} must be finite")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         C = np.array(self.C, dtype=float)
@@ -127,23 +128,23 @@ class Design:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Design":
         """The design a JSON object describes, its certificate recomputed from its own Z, G = K Z and model
-        (:mod:`ipoc_cosim.certify`); raises ValueError (one line) when the stated certificate, Q or bounds
+        (:mod:`ipoc_cosim.certify`); raises InputError (one line) when the stated certificate, Q or bounds
         contradict the gains, or the object is malformed."""
         from .certify import design_problems
 
         if not isinstance(d, dict):
-            raise ValueError(f"a design is a JSON object, got a JSON {_json_kind(d)}")
+            raise InputError(f"a design is a JSON object, got a JSON {_json_kind(d)}")
         if d.get("format") != FORMAT:
-            raise ValueError(f"not an ipoc-cosim design (format must be {FORMAT!r}, got {d.get('format')!r})")
+            raise InputError(f"not an ipoc-cosim design (format must be {FORMAT!r}, got {d.get('format')!r})")
         missing = [k for k in ("theorem", "variant", "params", "box", "K", "Z", "bounds", "C", "x0") if k not in d]
         if missing:
-            raise ValueError(f"design is missing {', '.join(missing)}")
+            raise InputError(f"design is missing {', '.join(missing)}")
         cert = d.get("certificate") or {}
         if not isinstance(cert, dict) or not isinstance(cert.get("margins", {}), dict):
-            raise ValueError("design 'certificate' must be an object with 'margins' (name → number)")
+            raise InputError("design 'certificate' must be an object with 'margins' (name → number)")
         for k in ("params", "box", "times", "options"):
             if k in d and not isinstance(d[k], dict):
-                raise ValueError(f"design {k!r} must be a JSON object, got a JSON {_json_kind(d[k])}")
+                raise InputError(f"design {k!r} must be a JSON object, got a JSON {_json_kind(d[k])}")
         try:
             design = cls(
                 theorem=d["theorem"], variant=d["variant"], params=Params(**d["params"]), box=Box(**d["box"]),
@@ -154,11 +155,11 @@ class Design:
                 options=dict(d.get("options", {})),
             )
         except TypeError as exc:
-            raise ValueError(f"design has a field of the wrong type: {exc}") from None
+            raise InputError(f"design has a field of the wrong type: {exc}") from None
         stored = {str(k): float(v) for k, v in (cert.get("margins") or {}).items()}
         problems = design_problems(design, stored, _array(d["Q"], "Q") if "Q" in d else None)
         if problems:
-            raise ValueError(f"{design.name} design contradicts its gains: {problems[0]}"
+            raise InputError(f"{design.name} design contradicts its gains: {problems[0]}"
                              + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
         from .certify import recompute
 
@@ -179,17 +180,17 @@ class Design:
     def load(cls, path: "str | os.PathLike[str]") -> "Design":
         path = Path(path)
         if not path.is_file():
-            raise ValueError(f"design file not found: {path}")
+            raise InputError(f"design file not found: {path}")
         try:
             text = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{path} is not a readable design JSON file: {exc}") from None
+            raise InputError(f"{path} is not a readable design JSON file: {exc}") from None
         try:
             return cls.from_json(text)
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{path} is not a valid design JSON file: {exc}") from None
+            raise InputError(f"{path} is not a valid design JSON file: {exc}") from None
         except (ValueError, KeyError, TypeError) as exc:
-            raise ValueError(f"{path}: {exc}") from None
+            raise InputError(f"{path}: {exc}") from None
 
 
 def _json_kind(v: Any) -> str:
@@ -201,7 +202,7 @@ def _array(v: Any, name: str) -> np.ndarray:
     try:
         arr = np.array(v, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"design {name!r} must be an array of numbers") from None
+        raise InputError(f"design {name!r} must be an array of numbers") from None
     return arr
 
 
@@ -210,5 +211,5 @@ def _opt_float(d: dict[str, Any], key: str) -> float | None:
     if v is None:
         return None
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ValueError(f"design {key!r} must be a number or null, got a JSON {_json_kind(v)}")
+        raise InputError(f"design {key!r} must be a number or null, got a JSON {_json_kind(v)}")
     return float(v)

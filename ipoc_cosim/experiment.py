@@ -22,6 +22,7 @@ from .atomic import atomic_write_text, check_output_dir
 from .closed_loop import PLANT, assess, closed_loop_system, trajectory_columns, x0_parameters
 from .cosim import count_steps, simulate
 from .design import Design
+from .errors import InputError
 from .fmu.build import build_all
 from .metrics import metrics
 from .paper import REPORTED, paper_designs
@@ -34,7 +35,7 @@ ALGORITHM_SEMANTICS = {"gauss-seidel": "gauss-seidel", "jacobi": "jacobi"}
 def compare(cols: Mapping[str, np.ndarray], ref: reference.Trajectory) -> dict[str, float]:
     """Largest |FMU − reference| per state and for u over the common time grid ('states': the largest of the four)."""
     if len(cols["time"]) != len(ref.t) or np.max(np.abs(cols["time"] - ref.t)) > 1e-9:
-        raise ValueError("the co-simulation and reference time grids differ")
+        raise InputError("the co-simulation and reference time grids differ")
     dev = {n: float(np.max(np.abs(cols[n] - ref.x[:, i]))) for i, n in enumerate(STATE_NAMES)}
     dev["u"] = float(np.max(np.abs(cols["u"] - ref.u)))
     dev["states"] = max(dev[n] for n in STATE_NAMES)
@@ -48,13 +49,13 @@ def _finite(v: float) -> float | None:
 def check_horizon(stop_time: float, step: float) -> int:
     """The master's check of a run from t = 0: step finite > 0, stop finite, a whole number of steps.
 
-    Returns the number of macro steps; raises ValueError (one line) otherwise.
+    Returns the number of macro steps; raises InputError (one line) otherwise.
     """
     for name, v in (("step", step), ("stop_time", stop_time)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ValueError(f"{name} must be a finite number of seconds, got {v!r}")
+            raise InputError(f"{name} must be a finite number of seconds, got {v!r}")
     if step <= 0:
-        raise ValueError(f"step must be a finite number > 0 s, got {step!r}")
+        raise InputError(f"step must be a finite number > 0 s, got {step!r}")
     return count_steps(0.0, float(stop_time), float(step))
 
 
@@ -71,7 +72,7 @@ def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_ti
     message names. ``report`` gets one line per phase (design, build, each co-simulation, figures).
     """
     if algorithm not in ALGORITHM_SEMANTICS:
-        raise ValueError(f"algorithm must be one of {', '.join(ALGORITHM_SEMANTICS)}, got {algorithm!r}")
+        raise InputError(f"algorithm must be one of {', '.join(ALGORITHM_SEMANTICS)}, got {algorithm!r}")
     check_horizon(stop_time, step)
     out = check_output_dir(out_dir, "out_dir")
     parent = out.parent if str(out.parent) else Path(".")

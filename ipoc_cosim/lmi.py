@@ -20,7 +20,7 @@ import cvxpy as cp
 import numpy as np
 
 from .design import Design
-from .errors import RunError
+from .errors import InputError, RunError
 from .memberships import N_RULES
 from .numbers import show
 from .params import initial_state
@@ -158,10 +158,10 @@ class LmiProblem:
     def __init__(self, model: TSModel, opts: LmiOptions, solver: str = "CLARABEL") -> None:
         solver = solver.upper()
         if solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+            raise InputError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
         if opts.needs_x0:
             if opts.x0 is None:
-                raise ValueError("x0 is required with lam, mu or region containment")
+                raise InputError("x0 is required with lam, mu or region containment")
             initial_state(opts.x0, model.box)
         self.model, self.structure, self.solver = model, opts.structure(), solver
         t0 = time.perf_counter()
@@ -194,7 +194,7 @@ class LmiProblem:
     def solve(self, opts: LmiOptions) -> tuple[str, np.ndarray | None, dict[str, float]]:
         """Solve at opts' alpha/lam/mu → (cvxpy status, v or None, times: compile, solve)."""
         if opts.structure() != self.structure:
-            raise ValueError("options change the problem structure; build a new LmiProblem")
+            raise InputError("options change the problem structure; build a new LmiProblem")
         self.alpha.value = float(opts.alpha)
         self.lam2.value = float(opts.lam) ** 2 if opts.lam is not None else 1.0
         self.mu2.value = float(opts.mu) ** 2 if opts.mu is not None else 1.0
@@ -291,7 +291,7 @@ def max_alpha(model: TSModel, lam: float | None = 7.0, x0: Iterable[float] | Non
     is returned only when no alpha > ``MIN_BRACKET`` is feasible), so ``tol`` never buys a trivial answer.
     """
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be a finite number > 0, got {show(tol)}")
+        raise InputError(f"tol must be a finite number > 0, got {show(tol)}")
     x0t = _x0(x0)
     base = LmiOptions(alpha=0.0, lam=lam, mu=mu, region=region, x0=x0t)
     t0 = time.perf_counter()

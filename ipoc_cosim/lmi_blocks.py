@@ -12,6 +12,7 @@ from typing import Iterable
 
 import numpy as np
 
+from .errors import InputError
 from .memberships import N_RULES
 from .numbers import show
 from .ts_model import TSModel
@@ -53,15 +54,15 @@ def _real(v: object) -> bool:
 
 
 def _x0(x0: Iterable[float] | None) -> tuple[float, ...] | None:
-    """None, or the initial state as 4 finite floats (ValueError otherwise)."""
+    """None, or the initial state as 4 finite floats (InputError otherwise)."""
     if x0 is None:
         return None
     try:
         vals = tuple(x0)
     except TypeError:
-        raise ValueError(f"x0 must be 4 finite numbers (x_d, dx_d, phi, dphi), got {show(x0)}") from None
+        raise InputError(f"x0 must be 4 finite numbers (x_d, dx_d, phi, dphi), got {show(x0)}") from None
     if len(vals) != 4 or not all(_real(v) and math.isfinite(v) for v in vals):
-        raise ValueError(f"x0 must be 4 finite numbers (x_d, dx_d, phi, dphi), got {', '.join(map(show, vals))}")
+        raise InputError(f"x0 must be 4 finite numbers (x_d, dx_d, phi, dphi), got {', '.join(map(show, vals))}")
     return tuple(float(v) for v in vals)
 
 
@@ -78,11 +79,11 @@ class LmiOptions:
 
     def __post_init__(self) -> None:
         if not (_real(self.alpha) and math.isfinite(self.alpha) and self.alpha >= 0):
-            raise ValueError(f"alpha must be a finite number >= 0 (1/s), got {show(self.alpha)}")
+            raise InputError(f"alpha must be a finite number >= 0 (1/s), got {show(self.alpha)}")
         for name in ("lam", "mu"):
             v = getattr(self, name)
             if v is not None and not (_real(v) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {show(v)}")
+                raise InputError(f"{name} must be a finite number > 0, got {show(v)}")
 
     @property
     def needs_x0(self) -> bool:

@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 import re
 
+from .errors import InputError
+
 _FACTOR = r"(?:\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?|pi|π)"
 _NUMBER = re.compile(rf"\s*([+-]?)\s*({_FACTOR}(?:\s*[*/]\s*{_FACTOR})*)\s*\Z")
 _TOKEN = re.compile(rf"([*/]?)\s*({_FACTOR})")
@@ -15,22 +17,22 @@ SYNTAX = "a number such as 0.5, -1e-3, pi, pi/6 or 2*pi"
 
 
 def parse_number(text: str, what: str = "value") -> float:
-    """``text`` → float (finite). Raises ValueError: ``<what> must be <SYNTAX>, got '<text>'``."""
+    """``text`` → float (finite). Raises InputError: ``<what> must be <SYNTAX>, got '<text>'``."""
     m = _NUMBER.match(str(text))
     if not m:
-        raise ValueError(f"{what} must be {SYNTAX}, got {text!r}")
+        raise InputError(f"{what} must be {SYNTAX}, got {text!r}")
     value = 1.0
     for op, factor in _TOKEN.findall(m.group(2)):
         f = math.pi if factor in ("pi", "π") else float(factor)
         if op == "/":
             if f == 0:
-                raise ValueError(f"{what}: division by zero in {text!r}")
+                raise InputError(f"{what}: division by zero in {text!r}")
             value /= f
         else:
             value *= f
     value = -value if m.group(1) == "-" else value
     if not math.isfinite(value):
-        raise ValueError(f"{what} must be a finite number, got {text!r}")
+        raise InputError(f"{what} must be a finite number, got {text!r}")
     return value
 
 
@@ -42,12 +44,12 @@ def parse_numbers(text: str, n: int | None, what: str) -> list[float]:
     """
     parts = [p for p in str(text).replace(";", ",").split(",")]
     if any(not p.strip() for p in parts) and str(text).strip():
-        raise ValueError(f"{what}: empty entry in {text!r} (give {n or 'the'} comma-separated numbers)")
+        raise InputError(f"{what}: empty entry in {text!r} (give {n or 'the'} comma-separated numbers)")
     vals = [parse_number(p, what) for p in parts if p.strip()]
     if n is not None and len(vals) != n:
-        raise ValueError(f"{what} needs {n} comma-separated numbers, got {len(vals)} in {text!r}")
+        raise InputError(f"{what} needs {n} comma-separated numbers, got {len(vals)} in {text!r}")
     if not vals:
-        raise ValueError(f"{what} needs at least one number, got {text!r}")
+        raise InputError(f"{what} needs at least one number, got {text!r}")
     return vals
 
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import InputError
 from .numbers import show
 
 STATE_NAMES: tuple[str, ...] = ("x_d", "dx_d", "phi", "dphi")
@@ -22,16 +23,16 @@ def _check_finite(name: str, value: float) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {show(value)}") from None
+        raise InputError(f"{name} must be a real number, got {show(value)}") from None
     if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {show(value)}")
+        raise InputError(f"{name} must be finite, got {show(value)}")
     return v
 
 
 def _check_positive(name: str, value: float, unit: str) -> float:
     v = _check_finite(name, value)
     if v <= 0.0:
-        raise ValueError(f"{name} must be > 0 {unit}, got {show(value)}")
+        raise InputError(f"{name} must be > 0 {unit}, got {show(value)}")
     return v
 
 
@@ -62,7 +63,7 @@ class Box:
     def __post_init__(self) -> None:
         phi_max = _check_positive("phi_max", self.phi_max, "rad")
         if phi_max >= math.pi / 2:
-            raise ValueError(f"phi_max must be in (0, pi/2) rad so that cos(phi_max) > 0, got {show(self.phi_max)}")
+            raise InputError(f"phi_max must be in (0, pi/2) rad so that cos(phi_max) > 0, got {show(self.phi_max)}")
         object.__setattr__(self, "phi_max", phi_max)
         object.__setattr__(self, "dphi_max", _check_positive("dphi_max", self.dphi_max, "rad/s"))
 
@@ -79,11 +80,11 @@ def initial_state(x0: "np.ndarray | list[float] | tuple[float, ...]", box: Box) 
     """Validate an initial state (shape (4,)): finite and inside the modelling box."""
     arr = np.asarray(x0, dtype=float)
     if arr.shape != (4,):
-        raise ValueError(f"x0 must have 4 entries (x_d, dx_d, phi, dphi), got shape {arr.shape}")
+        raise InputError(f"x0 must have 4 entries (x_d, dx_d, phi, dphi), got shape {arr.shape}")
     for name, v in zip(STATE_NAMES, arr):
         _check_finite(f"x0.{name}", v)
     if not bool(box.contains(arr)):
-        raise ValueError(
+        raise InputError(
             f"x0 must lie in the modelling box |phi| <= {box.phi_max:.6g} rad, |dphi| <= {box.dphi_max:.6g} rad/s, "
             f"got phi={arr[2]:.6g}, dphi={arr[3]:.6g}"
         )

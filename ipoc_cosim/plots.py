@@ -11,6 +11,8 @@ from typing import Mapping
 
 import numpy as np
 
+from .errors import InputError
+
 FIGURES: tuple[tuple[str, str, str, str], ...] = (
     ("fig2_cart_position.png", "x_d", "cart position x_d (m)", "Fig. 2: cart position"),
     ("fig3_cart_velocity.png", "dx_d", "cart velocity dx_d/dt (m/s)", "Fig. 3: cart velocity"),
@@ -35,12 +37,12 @@ def read_csv_columns(path: "str | Path") -> dict[str, np.ndarray]:
     """A result file → column name → array; names also shortened to the variable part ("plant.phi" → "phi").
 
     Reads the CSV the master writes (FMI cross-check format), fmpy's result CSV (booleans ``True``/``False``
-    read as 1/0) and the ``.npz`` that ``simulate --npz`` writes. Raises ValueError (one line naming the file)
+    read as 1/0) and the ``.npz`` that ``simulate --npz`` writes. Raises InputError (one line naming the file)
     for a missing, non-text, ragged, non-numeric or data-less file.
     """
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"CSV file not found: {path}")
+        raise InputError(f"CSV file not found: {path}")
     if path.suffix.lower() == ".npz":
         return _npz_columns(path)
     try:
@@ -48,22 +50,22 @@ def read_csv_columns(path: "str | Path") -> dict[str, np.ndarray]:
             reader = csv.reader(f)
             rows = [(reader.line_num, row) for row in reader if row]
     except (UnicodeDecodeError, csv.Error) as exc:
-        raise ValueError(f"{path} is not a readable CSV text file: {exc}") from None
+        raise InputError(f"{path} is not a readable CSV text file: {exc}") from None
     if not rows or rows[0][1][0].strip() != "time":
-        raise ValueError(f"{path} is not a result CSV (the first column must be 'time')")
+        raise InputError(f"{path} is not a result CSV (the first column must be 'time')")
     header, body = [h.strip() for h in rows[0][1]], rows[1:]
     if not body:
-        raise ValueError(f"{path} has a header but no data rows")
+        raise InputError(f"{path} has a header but no data rows")
     values = []
     for line, row in body:
         if len(row) != len(header):
-            raise ValueError(f"{path} line {line}: {len(row)} field(s), the header has {len(header)}")
+            raise InputError(f"{path} line {line}: {len(row)} field(s), the header has {len(header)}")
         parsed = []
         for name, text in zip(header, row):
             try:
                 parsed.append(_cell(text))
             except ValueError:
-                raise ValueError(f"{path} line {line}, column {name!r}: not a number: {text!r}") from None
+                raise InputError(f"{path} line {line}, column {name!r}: not a number: {text!r}") from None
         values.append(parsed)
     data = np.array(values, dtype=float)
     return _with_short_names({name: data[:, i] for i, name in enumerate(header)})
@@ -75,15 +77,15 @@ def _npz_columns(path: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as archive:
             if "data" not in archive.files:
-                raise ValueError(f"{path} is not a result .npz (no 'data' array; written by simulate --npz)")
+                raise InputError(f"{path} is not a result .npz (no 'data' array; written by simulate --npz)")
             data = archive["data"]
     except (OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise ValueError(f"{path} is not a readable .npz file: {exc}") from None
+        raise InputError(f"{path} is not a readable .npz file: {exc}") from None
     names = data.dtype.names or ()
     if "time" not in names:
-        raise ValueError(f"{path} is not a result .npz (its data has no 'time' column)")
+        raise InputError(f"{path} is not a result .npz (its data has no 'time' column)")
     if data.shape[0] == 0:
-        raise ValueError(f"{path} has no data rows")
+        raise InputError(f"{path} has no data rows")
     return _with_short_names({n: np.asarray(data[n], dtype=float) for n in names})
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .design import Design
+from .errors import InputError
 from .numbers import show
 from .params import Params
 from .pdc import pdc, pdc_scalar
@@ -36,12 +37,12 @@ class Trajectory:
 
 def _steps(t_end: float, h: float) -> int:
     if not (h > 0):
-        raise ValueError(f"step h must be > 0 s, got {show(h)}")
+        raise InputError(f"step h must be > 0 s, got {show(h)}")
     if not (t_end > 0):
-        raise ValueError(f"t_end must be > 0 s, got {show(t_end)}")
+        raise InputError(f"t_end must be > 0 s, got {show(t_end)}")
     n = round(t_end / h)
     if abs(n * h - t_end) > 1e-9 * max(1.0, t_end):
-        raise ValueError(f"step h = {h:g} s does not divide the horizon t_end = {t_end:g} s")
+        raise InputError(f"step h = {h:g} s does not divide the horizon t_end = {t_end:g} s")
     return n
 
 
@@ -73,9 +74,9 @@ def sampled(plant: Params, design: Design, x0, t_end: float, h: float = 1e-3, se
             integrator: str = "rk4", h_max: float = 1e-3, rtol: float = 1e-11, atol: float = 1e-13) -> Trajectory:
     """Sampled-data closed loop with u held over each step h (s); see the module docstring for semantics."""
     if semantics not in SEMANTICS:
-        raise ValueError(f"semantics must be one of {', '.join(SEMANTICS)}, got {semantics!r}")
+        raise InputError(f"semantics must be one of {', '.join(SEMANTICS)}, got {semantics!r}")
     if integrator not in INTEGRATORS:
-        raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+        raise InputError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
     n = _steps(t_end, h)
     h = float(h)
     K = design.K.tolist()

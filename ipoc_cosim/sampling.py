@@ -11,6 +11,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .design import Design
+from .errors import InputError
 from .lqr import linearisation
 from .memberships import memberships, premises
 from .params import Params
@@ -34,7 +35,7 @@ def discretise(plant: Params, h: float) -> tuple[np.ndarray, np.ndarray]:
 def spectral_radius(plant: Params, design: Design, h: float, semantics: str = "gauss-seidel") -> float:
     """Spectral radius of the linearised sampled-data loop at step h (s)."""
     if semantics not in ("gauss-seidel", "jacobi"):
-        raise ValueError(f"semantics must be gauss-seidel or jacobi, got {semantics!r}")
+        raise InputError(f"semantics must be gauss-seidel or jacobi, got {semantics!r}")
     Phi, Gam = discretise(plant, h)
     GK = Gam @ origin_gain(design)[None, :]
     if semantics == "gauss-seidel":

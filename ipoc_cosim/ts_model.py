@@ -17,6 +17,7 @@ from typing import Literal
 
 import numpy as np
 
+from .errors import InputError
 from .memberships import BITS, N_RULES, memberships, premise_bounds, premises
 from .params import Box, Params
 from .plant import rhs
@@ -30,7 +31,7 @@ C_DEFAULT = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 
 def check_variant(variant: str) -> str:
     if variant not in VARIANTS:
-        raise ValueError(f"model variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
+        raise InputError(f"model variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     return variant
 
 
@@ -76,9 +77,9 @@ class TSModel:
         check_variant(self.variant)
         C = np.asarray(self.C, dtype=float)
         if C.ndim != 2 or C.shape[1] != 4 or C.shape[0] < 1:
-            raise ValueError(f"C must have shape (ny, 4) with ny >= 1, got {C.shape}")
+            raise InputError(f"C must have shape (ny, 4) with ny >= 1, got {C.shape}")
         if not np.all(np.isfinite(C)):
-            raise ValueError("C must be finite")
+            raise InputError("C must be finite")
         bounds = premise_bounds(self.params.m0, self.params.m1, self.box.phi_max, self.box.dphi_max)
         # Vertex r takes s_k = bounds[k, 0] when b_k = 0 (w_k0 = 1 there) and bounds[k, 1] when b_k = 1.
         vertices = bounds[np.arange(4), BITS]  # (16, 4)

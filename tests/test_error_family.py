@@ -51,7 +51,7 @@ def test_the_walk_finds_the_known_classes():
     # a walk that found nothing would pass the next test vacuously
     assert {"ipoc_cosim.errors.InputError", "ipoc_cosim.errors.RunError", "ipoc_cosim.cosim.errors.SystemSpecError",
             "ipoc_cosim.cosim.errors.CosimError", "ipoc_cosim.cosim.errors.CosimInterrupted",
-            "ipoc_cosim.lmi.DesignError", "ipoc_cosim.cli.UsageError"} <= set(found)
+            "ipoc_cosim.lmi.DesignError", "ipoc_cosim.cli._args.UsageError"} <= set(found)
 
 
 def test_every_project_exception_is_an_input_error_a_run_error_or_an_interrupt():
@@ -70,7 +70,7 @@ def test_the_not_yet_rebased_list_names_only_existing_strays():
 
 @pytest.mark.parametrize("name, root", [
     ("ipoc_cosim.cosim.errors.SystemSpecError", InputError),
-    ("ipoc_cosim.cli.UsageError", InputError),
+    ("ipoc_cosim.cli._args.UsageError", InputError),
     ("ipoc_cosim.cosim.errors.CosimError", RunError),
     ("ipoc_cosim.cosim.errors.CosimInterrupted", KeyboardInterrupt),
     ("ipoc_cosim.interop.libcosim.LibcosimError", RunError),

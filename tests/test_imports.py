@@ -114,8 +114,9 @@ def test_cycle_finder_finds_a_planted_cycle():
 
 
 def test_the_import_graph_sees_lazy_and_relative_imports():
-    # cli imports the ssp package lazily (inside a function) and lmi via "from . import lmi"
-    assert {"ipoc_cosim.ssp", "ipoc_cosim.lmi"} <= imports_of("ipoc_cosim.cli")
+    # the CLI's resolver imports the ssp package lazily (inside a function), design lmi via "from .. import lmi"
+    assert "ipoc_cosim.ssp" in imports_of("ipoc_cosim.cli._args")
+    assert "ipoc_cosim.lmi" in imports_of("ipoc_cosim.cli.cmd_design")
     assert "ipoc_cosim.cosim.system" in imports_of("ipoc_cosim.ssp.read")
 
 

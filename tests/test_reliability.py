@@ -508,7 +508,6 @@ def test_sigterm_outside_a_run_exits_143_with_one_line(monkeypatch, capsys):
         threading.Event().wait(5)
         return 0
 
-    monkeypatch.setattr(cli, "cmd_plot", slow)
     parser = cli.build_parser
     monkeypatch.setattr(cli, "build_parser", lambda: _with_func(parser(), "plot", slow))
     code = cli.main(["plot", "x.csv"])

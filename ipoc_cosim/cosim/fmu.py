@@ -216,7 +216,7 @@ class FmuArchive:
 def open_fmu(source: Path | bytes, label: str) -> FmuArchive:
     """Validate and extract an FMI 2.0 co-simulation FMU (path or bytes).
 
-    Raises SystemSpecError (a ValueError) for a missing file, a non-FMU, a wrong FMI
+    Raises SystemSpecError (an InputError) for a missing file, a non-FMU, a wrong FMI
     version, no CoSimulation interface, or no binary for this platform.
     """
     if isinstance(source, bytes):

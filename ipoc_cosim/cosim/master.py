@@ -373,7 +373,7 @@ class Master:
             progress: tqdm bar on/off; None = only when stderr is a terminal; progress_label: its label.
 
         Raises:
-            SystemSpecError (a ValueError) for invalid arguments, before any FMU call; CosimError when an FMU
+            SystemSpecError (an InputError) for invalid arguments, before any FMU call; CosimError when an FMU
             fails or the run is interrupted (partial result in ``err.result``). A stopped run never replaces
             ``csv``/``npz``: its rows go to :func:`partial_path` of each (``sim.partial.csv``), and the
             error message says which file holds how many rows (``err.saved``: path → rows).

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Iterable, Literal, Mapping
 
 from ..design import Design
+from ..errors import InputError
 from ..params import PAPER, Params
 from .errors import FmuBuildError
 from .interface import Interface, check_model_name, controller_interface, controller_model_name, plant_interface
@@ -36,7 +37,7 @@ log = logging.getLogger(__name__)
 
 def _check_backend(backend: str) -> str:
     if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        raise InputError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     return backend
 
 
@@ -58,7 +59,7 @@ def build_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *, backe
     from .validate import validate_fmu
 
     if _check_backend(backend) == "both":
-        raise ValueError("build_fmu builds with one backend: 'pythonfmu' or 'native'")
+        raise InputError("build_fmu builds with one backend: 'pythonfmu' or 'native'")
     dest_dir = Path(dest_dir)
     if backend == "pythonfmu":
         from .pythonfmu import build_pythonfmu_fmu
@@ -98,7 +99,7 @@ def build_controller_fmu(design: Design, dest_dir: "str | os.PathLike[str]", *, 
 
 def _model_names(designs: Mapping[str, Design]) -> dict[str, str]:
     if not designs:
-        raise ValueError("designs must contain at least one Design")
+        raise InputError("designs must contain at least one Design")
     names: dict[str, str] = {}
     for key, design in designs.items():
         if not isinstance(design, Design):
@@ -106,7 +107,7 @@ def _model_names(designs: Mapping[str, Design]) -> dict[str, str]:
         name = check_model_name(controller_model_name(design))
         if name in names.values():
             other = next(k for k, v in names.items() if v == name)
-            raise ValueError(f"designs {other!r} and {key!r} would both build {name}.fmu: give them distinct "
+            raise InputError(f"designs {other!r} and {key!r} would both build {name}.fmu: give them distinct "
                              f"names (Design.options['name'])")
         names[key] = name
     return names

@@ -21,6 +21,7 @@ import zipfile
 from pathlib import Path
 from typing import Iterable, Mapping
 
+from ..errors import InputError
 from .errors import FmuBuildError
 
 __all__ = ["write_zip", "content_guid", "ZIP_DATE_TIME", "kernel_package", "support_module", "fmu_source",
@@ -59,7 +60,7 @@ def write_zip(path: "str | os.PathLike[str]", files: Mapping[str, bytes]) -> Pat
     path = Path(path)
     for name in files:
         if not name or name.startswith("/") or "\\" in name or name.endswith("/") or ".." in name.split("/"):
-            raise ValueError(f"archive name {name!r} must be a relative file path with '/' separators")
+            raise InputError(f"archive name {name!r} must be a relative file path with '/' separators")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, part = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
     try:

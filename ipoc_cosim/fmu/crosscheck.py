@@ -35,6 +35,7 @@ import numpy as np
 
 from ..cosim.recorder import read_csv, write_csv
 from ..design import Design
+from ..errors import InputError
 from ..params import PAPER, Params
 from .interface import controller_model_name
 
@@ -91,7 +92,7 @@ def files_of(folder: "str | os.PathLike[str]", model_name: str) -> dict[str, Pat
 def _grid(start: float, stop: float, step: float) -> np.ndarray:
     n = round((stop - start) / step)
     if n < 1 or abs(n * step - (stop - start)) > 1e-9 * max(1.0, stop - start):
-        raise ValueError(f"step {step!r} s does not divide [{start!r}, {stop!r}] s")
+        raise InputError(f"step {step!r} s does not divide [{start!r}, {stop!r}] s")
     return start + step * np.arange(n + 1)
 
 
@@ -121,7 +122,7 @@ def plant_case(params: Params | None = None, x0: Iterable[float] | None = None, 
     p = params or PAPER.params
     state = tuple(float(v) for v in (PAPER.x0 if x0 is None else x0))
     if len(state) != 4:
-        raise ValueError(f"x0 needs 4 entries, got {len(state)}")
+        raise InputError(f"x0 needs 4 entries, got {len(state)}")
     t = _grid(start_time, stop_time, step)
     u = force_profile(t)
     x = np.empty((t.shape[0], 4))
@@ -147,7 +148,7 @@ def controller_case(design: Design, model_name: str | None = None, *, start_time
     traj = sampled(design.params, design, x0, stop_time - start_time, step, semantics="gauss-seidel")
     x = traj.x
     if not np.all(np.isfinite(x)):
-        raise ValueError(f"design {design.name!r}: its closed loop diverges within {stop_time - start_time:g} s; "
+        raise InputError(f"design {design.name!r}: its closed loop diverges within {stop_time - start_time:g} s; "
                          f"no cross-check input trajectory")
     # outputs at t_{k+1} are computed from the inputs held over [t_k, t_{k+1}]; at t_0 from x(t_0)
     held = np.vstack([x[:1], x[:-1]])
@@ -190,6 +191,6 @@ def read_crosscheck(folder: "str | os.PathLike[str]", model_name: str) -> tuple[
             options[key.strip()] = float(value)
     missing = [k for k in ("StartTime", "StopTime", "StepSize", "RelTol") if k not in options]
     if missing:
-        raise ValueError(f"{names['opt']}: missing {', '.join(missing)}")
+        raise InputError(f"{names['opt']}: missing {', '.join(missing)}")
     inputs = read_csv(names["in"]) if names["in"].is_file() else None
     return options, inputs, read_csv(names["ref"])

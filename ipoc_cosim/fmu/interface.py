@@ -17,6 +17,8 @@ import re
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Iterable, Literal, Mapping, Sequence
 
+from ..errors import InputError
+
 if TYPE_CHECKING:  # the table is built from these; the design core never imports this package
     from ..design import Design
     from ..params import Params
@@ -98,38 +100,38 @@ class Variable:
     def __post_init__(self) -> None:
         where = f"variable {self.name!r}"
         if self.type not in _TYPES:
-            raise ValueError(f"{where}: type must be one of {', '.join(_TYPES)}, got {self.type!r}")
+            raise InputError(f"{where}: type must be one of {', '.join(_TYPES)}, got {self.type!r}")
         if self.causality not in _CAUSALITIES:
-            raise ValueError(f"{where}: causality must be one of {', '.join(_CAUSALITIES)}, got {self.causality!r}")
+            raise InputError(f"{where}: causality must be one of {', '.join(_CAUSALITIES)}, got {self.causality!r}")
         if self.variability not in _VARIABILITIES:
-            raise ValueError(f"{where}: variability must be one of {', '.join(_VARIABILITIES)}, "
+            raise InputError(f"{where}: variability must be one of {', '.join(_VARIABILITIES)}, "
                              f"got {self.variability!r}")
         allowed = _INITIAL.get((self.causality, self.variability))
         if allowed is None:
-            raise ValueError(f"{where}: causality {self.causality!r} with variability {self.variability!r} is not "
+            raise InputError(f"{where}: causality {self.causality!r} with variability {self.variability!r} is not "
                              f"allowed by FMI 2.0")
         if self.initial not in allowed:
-            raise ValueError(f"{where}: initial must be one of {allowed} for causality {self.causality!r} and "
+            raise InputError(f"{where}: initial must be one of {allowed} for causality {self.causality!r} and "
                              f"variability {self.variability!r}, got {self.initial!r}")
         if self.type != "Real" and self.variability == "continuous":
-            raise ValueError(f"{where}: a {self.type} cannot be continuous (use discrete)")
+            raise InputError(f"{where}: a {self.type} cannot be continuous (use discrete)")
         if self.type != "Real" and self.unit is not None:
-            raise ValueError(f"{where}: only Real variables carry a unit, got {self.unit!r}")
+            raise InputError(f"{where}: only Real variables carry a unit, got {self.unit!r}")
         needs_start = self.causality == "input" or self.initial in ("exact", "approx")
         if needs_start and self.start is None:
-            raise ValueError(f"{where}: an input or a variable with initial {self.initial!r} needs a start value")
+            raise InputError(f"{where}: an input or a variable with initial {self.initial!r} needs a start value")
         if not needs_start and self.start is not None:
-            raise ValueError(f"{where}: a variable with initial 'calculated' has no start value, got {self.start!r}")
+            raise InputError(f"{where}: a variable with initial 'calculated' has no start value, got {self.start!r}")
         if self.start is not None:
             kind = {"Real": (int, float), "Boolean": (bool,), "String": (str,)}[self.type]
             if not isinstance(self.start, kind) or (self.type == "Real" and isinstance(self.start, bool)):
-                raise ValueError(f"{where}: start of a {self.type} must be a {kind[0].__name__}, got {self.start!r}")
+                raise InputError(f"{where}: start of a {self.type} must be a {kind[0].__name__}, got {self.start!r}")
             if self.type == "Real" and not math.isfinite(self.start):
-                raise ValueError(f"{where}: start must be finite, got {self.start!r}")
+                raise InputError(f"{where}: start must be finite, got {self.start!r}")
         if not self.description:
-            raise ValueError(f"{where}: needs a description")
+            raise InputError(f"{where}: needs a description")
         if self.derivative_of is not None and (self.type != "Real" or self.variability != "continuous"):
-            raise ValueError(f"{where}: a derivative must be a continuous Real")
+            raise InputError(f"{where}: a derivative must be a continuous Real")
 
 
 def _by_name(variables: Iterable[Variable]) -> dict[str, int]:
@@ -149,29 +151,29 @@ class Interface:
 
     def __post_init__(self) -> None:
         if self.kind not in ("plant", "pdc"):
-            raise ValueError(f"Interface.kind must be 'plant' or 'pdc', got {self.kind!r}")
+            raise InputError(f"Interface.kind must be 'plant' or 'pdc', got {self.kind!r}")
         if not _IDENTIFIER.match(self.model_name):
-            raise ValueError(f"model_name must be an identifier ([A-Za-z_][A-Za-z0-9_]*), got {self.model_name!r}")
+            raise InputError(f"model_name must be an identifier ([A-Za-z_][A-Za-z0-9_]*), got {self.model_name!r}")
         index = _by_name(self.variables)
         if len(index) != len(self.variables):
             seen: set[str] = set()
             dup = next(v.name for v in self.variables if v.name in seen or seen.add(v.name))
-            raise ValueError(f"{self.model_name}: variable {dup!r} is declared twice")
+            raise InputError(f"{self.model_name}: variable {dup!r} is declared twice")
         order = [_TYPES.index(v.type) for v in self.variables]
         if order != sorted(order):
-            raise ValueError(f"{self.model_name}: variables must be Reals first, then Booleans, then Strings")
+            raise InputError(f"{self.model_name}: variables must be Reals first, then Booleans, then Strings")
         unit_names = {u.name for u in self.units}
         for v in self.variables:
             if v.unit is not None and v.unit not in unit_names:
-                raise ValueError(f"{self.model_name}: unit {v.unit!r} of {v.name} has no definition in units")
+                raise InputError(f"{self.model_name}: unit {v.unit!r} of {v.name} has no definition in units")
             for deps in (v.dependencies, v.initial_dependencies):
                 missing = [d for d in deps or () if d not in index]
                 if missing:
-                    raise ValueError(f"{self.model_name}: {v.name} depends on unknown variables {missing}")
+                    raise InputError(f"{self.model_name}: {v.name} depends on unknown variables {missing}")
             if v.derivative_of is not None:
                 state = self.variables[index[v.derivative_of]] if v.derivative_of in index else None
                 if state is None or state.type != "Real" or state.variability != "continuous":
-                    raise ValueError(f"{self.model_name}: {v.name} is the derivative of {v.derivative_of!r}, "
+                    raise InputError(f"{self.model_name}: {v.name} is the derivative of {v.derivative_of!r}, "
                                      f"which is not a continuous Real of this FMU")
         object.__setattr__(self, "_index", index)
 
@@ -191,7 +193,7 @@ class Interface:
     def of_type(self, t: VarType) -> tuple[Variable, ...]:
         """The variables of type ``t``, in value-reference order."""
         if t not in _TYPES:
-            raise ValueError(f"type must be one of {', '.join(_TYPES)}, got {t!r}")
+            raise InputError(f"type must be one of {', '.join(_TYPES)}, got {t!r}")
         return tuple(v for v in self.variables if v.type == t)
 
     def with_causality(self, *causalities: str) -> tuple[Variable, ...]:
@@ -275,7 +277,7 @@ def _real(name: str, causality: str, variability: str, initial: str | None, unit
 def _finite(name: str, value: object) -> float:
     v = float(value)  # type: ignore[arg-type]
     if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise InputError(f"{name} must be finite, got {value!r}")
     return v
 
 
@@ -290,10 +292,10 @@ def plant_interface(params: "Params", x0: Sequence[float], h_max: float) -> Inte
         raise TypeError(f"params must be an ipoc_cosim.params.Params, got {type(params).__name__}")
     h_max = _finite("h_max", h_max)
     if h_max <= 0.0:
-        raise ValueError(f"h_max must be > 0 s, got {h_max!r}")
+        raise InputError(f"h_max must be > 0 s, got {h_max!r}")
     x0 = tuple(_finite(f"x0[{i}]", v) for i, v in enumerate(x0))
     if len(x0) != 4:
-        raise ValueError(f"x0 must have 4 entries (x_d, dx_d, phi, dphi), got {len(x0)}")
+        raise InputError(f"x0 must have 4 entries (x_d, dx_d, phi, dphi), got {len(x0)}")
 
     par, fixed, exact = "parameter", "fixed", "exact"
     state_desc = ("Cart position", "Cart velocity", "Pendulum angle from the upright", "Pendulum angular velocity")
@@ -360,16 +362,16 @@ def controller_model_name(design: "Design | str") -> str:
     name = design if isinstance(design, str) else design.name
     parts = [p for p in re.split(r"[^0-9A-Za-z]+", name) if p]
     if not parts:
-        raise ValueError(f"design name {name!r} has no letters or digits to make a model name from")
+        raise InputError(f"design name {name!r} has no letters or digits to make a model name from")
     return "Pdc" + "".join(p[:1].upper() + p[1:] for p in parts)
 
 
 def check_model_name(model_name: str) -> str:
-    """``model_name`` if it can name a controller FMU (an identifier, not reserved); else ValueError."""
+    """``model_name`` if it can name a controller FMU (an identifier, not reserved); else InputError."""
     if not _IDENTIFIER.match(model_name):
-        raise ValueError(f"model_name must be an identifier ([A-Za-z_][A-Za-z0-9_]*), got {model_name!r}")
+        raise InputError(f"model_name must be an identifier ([A-Za-z_][A-Za-z0-9_]*), got {model_name!r}")
     if model_name in _RESERVED:
-        raise ValueError(f"model_name {model_name!r} is reserved")
+        raise InputError(f"model_name {model_name!r} is reserved")
     return model_name
 
 
@@ -421,7 +423,7 @@ def controller_interface_from_values(model_name: str, description: str, *, K: Se
     cont, fixed, tun, exact, calc = "continuous", "fixed", "tunable", "exact", "calculated"
     if len(K) != 16 or any(len(row) != 4 for row in K) or len(bounds) != 4 or any(len(b) != 2 for b in bounds) \
             or len(Q) != 4 or any(len(row) != 4 for row in Q):
-        raise ValueError("controller interface: K must be 16x4, bounds 4x2, Q 4x4")
+        raise InputError("controller interface: K must be 16x4, bounds 4x2, Q 4x4")
 
     variables = [_real(n, inp, cont, None, un, 0.0, f"State {n} of the plant (x = [x_d, dx_d, phi, dphi])")
                  for n, un in zip(STATE_NAMES, STATE_UNITS)]

@@ -18,6 +18,7 @@ import zipfile
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..errors import InputError
 from .bundling import KERNEL_FILES, KERNEL_PREFIX, SUPPORT_PREFIX, kernel_digest
 from .interface import (DEFAULT_EXPERIMENT, PLANT_MODEL_NAME, STATE_NAMES, Interface, controller_interface_from_values,
                         plant_interface)
@@ -101,7 +102,7 @@ def _starts(md: Any) -> dict[str, Any]:
 def interface_of(md: Any) -> Interface:
     """The interface an FMU of this project with the model description ``md`` (fmpy's) should have, built from
     its own start values (a variable that is missing takes a placeholder: the comparison reports it).
-    ValueError if it is neither the plant nor a controller, or its start values cannot make one."""
+    InputError if it is neither the plant nor a controller, or its start values cannot make one."""
     by_name = {v.name: v for v in md.modelVariables}
     start = _starts(md)
     u = by_name.get("u")
@@ -110,7 +111,7 @@ def interface_of(md: Any) -> Interface:
         try:
             return float(start[name]) if start.get(name) is not None else default
         except ValueError:
-            raise ValueError(f"start value of {name} is not a number: {start[name]!r}") from None
+            raise InputError(f"start value of {name} is not a number: {start[name]!r}") from None
 
     if md.modelName == PLANT_MODEL_NAME and u is not None and u.causality == "input":
         from ..params import Params
@@ -120,9 +121,9 @@ def interface_of(md: Any) -> Interface:
             params = Params(m0=real("m0", d.m0), m1=real("m1", d.m1), l=real("l", d.l), g=real("g", d.g))
             return plant_interface(params, [real(f"{n}0", 0.0) for n in STATE_NAMES], real("h_max", 1e-3))
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"plant FMU: {exc}") from None
+            raise InputError(f"plant FMU: {exc}") from None
     if u is None or u.causality != "output":
-        raise ValueError("neither the plant FMU (input u) nor a controller FMU (output u) of ipoc_cosim")
+        raise InputError("neither the plant FMU (input u) nor a controller FMU (output u) of ipoc_cosim")
     try:
         K = [[real(f"K[{r},{c}]", 0.0) for c in range(1, 5)] for r in range(1, 17)]
         bounds = [[real(f"s_min[{k}]", 0.0), real(f"s_max[{k}]", 1.0)] for k in range(1, 5)]
@@ -135,7 +136,7 @@ def interface_of(md: Any) -> Interface:
                                                 m0=real("m0", 1.5), m1=real("m1", 0.3), phi_max=real("phi_max", 1.0),
                                                 dphi_max=real("dphi_max", 1.0), metadata=meta)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"controller FMU: {exc}") from None
+        raise InputError(f"controller FMU: {exc}") from None
 
 
 def _start_text(v: Any) -> str | None:

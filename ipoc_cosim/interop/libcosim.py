@@ -411,7 +411,7 @@ def run_system(system: System, stop_time: float | None = None, *, step: float | 
     [t_k, t_{k+1}]). log_level: libcosim's console log level ("warning" by default). isolate: run libcosim in
     a child process (default; see the module docstring), else in this one. Returns a CosimResult with
     algorithm "jacobi" (wall_time: the stepping alone); raises :class:`LibcosimError` if libcosim fails and
-    SystemSpecError (a ValueError) for bad arguments.
+    SystemSpecError (an InputError) for bad arguments.
     """
     kwargs = dict(system=system, stop_time=stop_time, step=step, start_time=start_time, parameters=parameters,
                   log_inputs=list(log_inputs) if not isinstance(log_inputs, str) else [log_inputs],

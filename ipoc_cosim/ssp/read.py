@@ -241,7 +241,7 @@ def read_ssp(path: "str | os.PathLike[str]", *, ssd_name: str = SSD_NAME, extrac
     the connections, and step [s] / stop_time [s] / start_time [s] / algorithm from the DefaultExperiment
     and its annotations. FMUs inside an archive are extracted under ``extract_dir`` (default: a cache
     folder in the temp dir, or ``$IPOC_COSIM_SSP_CACHE``). ``validate`` checks the SSD/SSV files against
-    the SSP 1.0 schemas first. Raises :class:`SystemSpecError` (a ValueError) on unreadable or unsupported
+    the SSP 1.0 schemas first. Raises :class:`SystemSpecError` (an InputError) on unreadable or unsupported
     content.
     """
     path = Path(path)

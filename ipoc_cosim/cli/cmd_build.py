@@ -1,0 +1,75 @@
+"""``ipoc-cosim build``: the plant FMU and controller FMUs (the paper's designs, or Design JSON files)."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from ..atomic import check_output_dir
+from ._args import PLANT_FLAGS, UsageError, add_plant_args, given, params
+
+__all__ = ["add_parser", "cmd_build"]
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add ``build`` to the CLI's sub-parsers."""
+    b = sub.add_parser("build", help="build the plant FMU and controller FMUs (same as build_fmu.py)")
+    b.add_argument("--design", action="append", help="Design JSON file (repeatable); default: the paper's designs")
+    b.add_argument("--out", "-o", default="build/fmu", help="output folder (default build/fmu)")
+    # The FMU backend option (--backend native|pythonfmu|both, helper "integration") goes here and is passed
+    # to build_all in cmd_build.
+    add_plant_args(b)
+    b.set_defaults(func=cmd_build)
+    return b
+
+
+def _designs_from_files(files: list[str]) -> dict[str, Any]:
+    """``--design`` files → {file stem: Design}; stems and controller model names must be distinct."""
+    from ..design import Design
+    from ..fmu.interface import PLANT_MODEL_NAME, controller_model_name
+
+    designs: dict[str, Any] = {}
+    models: dict[str, str] = {}
+    for p in files:
+        key = Path(p).stem
+        if key in designs or key == "plant":
+            why = "is used twice" if key in designs else "is reserved for the plant FMU"
+            raise UsageError(f"--design {p}: the file stem {key!r} {why}; rename the file")
+        try:
+            d = Design.load(p)
+        except ValueError as exc:
+            raise UsageError(str(exc) if str(p) in str(exc) else f"--design {p}: {exc}") from None
+        model = controller_model_name(d)
+        if model in models or model == PLANT_MODEL_NAME:
+            raise UsageError(f"--design {p} and {models.get(model, 'the plant')} would both build {model}.fmu: "
+                             f"give the designs distinct names (ipoc-cosim design --name)")
+        designs[key], models[model] = d, p
+    return designs
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    """Build into ``--out``; print one line per FMU (the design's theorem, bounds and certificate margin)."""
+    from ..fmu.build import build_all
+    from ..paper import paper_designs
+
+    check_output_dir(args.out, "--out")
+    if args.design:
+        found = given(args, PLANT_FLAGS)
+        if found:
+            one = len(found) == 1
+            raise UsageError(f"{', '.join(found)} {'chooses' if one else 'choose'} the paper designs to build; "
+                             f"with --design the design files carry their own model: drop {'it' if one else 'them'}")
+        designs = _designs_from_files(args.design)
+    else:
+        designs = paper_designs(args.model or "exact", params=params(args))
+    built = build_all(args.out, designs)
+    for name, path in built.items():
+        line = f"{name:10s} {path}"
+        if name in designs:
+            d = designs[name]
+            extra = [f"alpha={d.alpha:g}" if d.alpha is not None else "", f"lambda={d.lam:g}" if d.lam else "",
+                     f"mu={d.mu:g}" if d.mu is not None else "", "region" if d.region else "",
+                     f"certificate margin {d.certificate.min_margin:.2e}"]
+            line += "  (" + ", ".join(e for e in [d.theorem, d.variant] + extra if e) + ")"
+        print(line)
+    return 0

@@ -1,0 +1,156 @@
+"""``ipoc-cosim design``: an LMI design (Theorem 1 / 2) or the LQR baseline → a Design JSON file."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+from typing import Any
+
+import numpy as np
+
+from ..atomic import check_output_file
+from ._args import UsageError, add_plant_args, floats, given, number, params
+
+__all__ = ["add_parser", "cmd_design"]
+
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+_THEOREM2_FLAGS = (("alpha", "--alpha"), ("max_alpha", "--max-alpha"), ("tol", "--tol"), ("lam", "--lam"),
+                   ("no_lambda", "--no-lambda"), ("mu", "--mu"), ("region", "--region"), ("C", "--C"),
+                   ("x0", "--x0"))
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add ``design`` to the CLI's sub-parsers."""
+    d = sub.add_parser("design", help="LMI design (Theorem 1 / 2) or the LQR baseline → Design JSON")
+    d.add_argument("--theorem", choices=("1", "2", "lqr"), default="2")
+    a = d.add_mutually_exclusive_group()
+    a.add_argument("--alpha", type=number, help="decay rate (1/s) for Theorem 2 (default 0.9)")
+    a.add_argument("--max-alpha", action="store_true", default=None, help="find the largest alpha by bisection")
+    d.add_argument("--tol", type=number, help="bisection tolerance on alpha for --max-alpha (default 1e-3)")
+    lam = d.add_mutually_exclusive_group()
+    lam.add_argument("--lam", type=number, help="output bound lambda (default 7)")
+    lam.add_argument("--no-lambda", action="store_true", default=None, help="drop the output constraint")
+    d.add_argument("--mu", type=number, help="input bound mu (N) for the known x0")
+    d.add_argument("--C", help="output matrix rows 'a,b,c,d;...' (default '1,0,0,0;0,0,1,0' = [x_d; phi])")
+    d.add_argument("--region", action="store_true", default=None,
+                   help="keep the invariant ellipsoid inside the modelling box")
+    d.add_argument("--x0", help="initial state x_d,dx_d,phi,dphi (default 0,0,pi/6,0)")
+    d.add_argument("--solver", help="CLARABEL (default) or SCS; not for --theorem lqr")
+    d.add_argument("--name", help="design name (letters, digits, '_'): the controller FMU is Pdc<Name> "
+                                  "(default: the theorem, e.g. theorem2 → PdcTheorem2)")
+    d.add_argument("--out", "-o", help="write the Design JSON here")
+    add_plant_args(d)
+    d.set_defaults(func=cmd_design)
+    return d
+
+
+def _matrix(text: str) -> np.ndarray:
+    rows = [floats(r, 4, "each row of --C") for r in text.split(";") if r.strip()]
+    if not rows:
+        raise UsageError("--C needs at least one row of 4 numbers")
+    for k, row in enumerate(rows, start=1):
+        if not any(row):
+            raise UsageError(f"--C row {k} is all zeros: the output y = C x it bounds would be 0; "
+                             f"give each row a nonzero entry (default '1,0,0,0;0,0,1,0')")
+    return np.array(rows)
+
+
+def _check_design_args(args: argparse.Namespace) -> None:
+    """Refuse options the chosen design would silently ignore (only those given explicitly)."""
+    if args.theorem in ("1", "lqr"):
+        found = given(args, _THEOREM2_FLAGS)
+        if found:
+            one = len(found) == 1
+            raise UsageError(f"{', '.join(found)} {'belongs' if one else 'belong'} to Theorem 2 (--theorem 2); "
+                             f"--theorem {args.theorem} does not use {'it' if one else 'them'}")
+        if args.theorem == "lqr" and args.solver is not None:
+            raise UsageError("--solver picks the LMI solver; --theorem lqr solves a Riccati equation (scipy)")
+        return
+    if args.tol is not None and not args.max_alpha:
+        raise UsageError("--tol is the bisection tolerance of --max-alpha: give --max-alpha or drop --tol")
+    if args.C is not None and args.no_lambda:
+        raise UsageError("--C defines the output y = C x bounded by --lam: with --no-lambda it is unused")
+
+
+def _check_name(name: str) -> str:
+    """A design name for --name: identifier-like, giving a legal, unreserved controller model name."""
+    from ..fmu.interface import check_model_name, controller_model_name
+
+    if not _NAME.match(name):
+        raise UsageError(f"--name must be a letter followed by letters, digits or '_', got {name!r}")
+    try:
+        check_model_name(controller_model_name(name))
+    except ValueError as exc:
+        raise UsageError(f"--name {name!r}: {exc}") from None
+    return name
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    """Solve the design, print its summary, write ``--out``."""
+    from .. import lmi
+    from ..paper import LAM
+    from ..params import PAPER
+    from ..ts_model import C_DEFAULT, TSModel, linearisation, mismatch
+
+    _check_design_args(args)
+    name = _check_name(args.name) if args.name is not None else None
+    if args.out:
+        check_output_file(args.out, "--out")
+    variant = args.model or "exact"
+    C = _matrix(args.C) if args.C else C_DEFAULT
+    model = TSModel(params=params(args), box=PAPER.box, variant=variant, C=C)
+    x0 = floats(args.x0, 4, "--x0") if args.x0 is not None else PAPER.x0
+    lam = None if args.no_lambda else (args.lam if args.lam is not None else LAM)
+    solver = args.solver or "CLARABEL"
+    try:
+        design = _solve(args, model, x0, lam, solver)
+    except lmi.DesignError as exc:
+        exc.args = (f"{exc.args[0]}; {_relax_hint(args, lam)}",) + exc.args[1:]
+        raise
+    if name is not None:
+        design = dataclasses.replace(design, options={**design.options, "name": name})
+    written = design.save(args.out) if args.out else None  # files first: stdout may be a pipe that closes
+    print(design.summary())
+    print(f"  T–S model ({variant}): largest |sum h_r (A_r x + B_r u) - eq. (4)| over the box "
+          f"{mismatch(model):.1e}")
+    poles = np.linalg.eigvals(linearisation(model.params)[0])
+    print("  open-loop poles of the linearisation at the origin (1/s): "
+          + ", ".join(f"{p.real:+.3g}" for p in sorted(poles, key=lambda p: p.real)))
+    if written is not None:
+        print(f"wrote {written}")
+    return 0
+
+
+def _relax_hint(args: argparse.Namespace, lam: float | None) -> str:
+    """What to relax when a design is infeasible."""
+    if args.theorem == "1":
+        return ("Theorem 1 has no bound to relax: check the plant (--m0 --m1 --l --g) or try --theorem 2 "
+                "or --theorem lqr")
+    tips = []
+    if not args.max_alpha:
+        tips.append("a smaller --alpha (or --max-alpha to find the largest feasible)")
+    if lam is not None:
+        tips.append("a larger --lam or --no-lambda")
+    if args.mu is not None:
+        tips.append("a larger --mu")
+    if args.region:
+        tips.append("drop --region")
+    if args.x0 is not None:
+        tips.append("an --x0 nearer the origin")
+    return "relax a bound: " + "; ".join(tips) if tips else "check the plant (--m0 --m1 --l --g)"
+
+
+def _solve(args: argparse.Namespace, model: Any, x0: Any, lam: float | None, solver: str) -> Any:
+    from .. import lmi
+    from ..lqr import lqr
+    from ..paper import ALPHA
+
+    if args.theorem == "lqr":
+        return lqr(model)
+    if args.theorem == "1":
+        return lmi.theorem1(model, solver=solver)
+    if args.max_alpha:
+        return lmi.max_alpha(model, lam=lam, x0=x0, mu=args.mu, region=bool(args.region),
+                             tol=args.tol if args.tol is not None else 1e-3, solver=solver)
+    return lmi.theorem2(model, alpha=args.alpha if args.alpha is not None else ALPHA, lam=lam, x0=x0,
+                        mu=args.mu, region=bool(args.region), solver=solver)
