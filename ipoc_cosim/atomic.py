@@ -21,10 +21,13 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write(path: "str | os.PathLike[str]", write: Callable[[BinaryIO], None]) -> Path:
+def atomic_write(path: "str | os.PathLike[str]", write: Callable[[BinaryIO], None], *,
+                 mode: int | None = None) -> Path:
     """``write(fileobj)`` fills a temp file that then replaces ``path``; the temp file is removed on error.
 
-    The result gets the usual permissions (0666 minus the umask), not mkstemp's 0600.
+    The result gets ``mode``, by default the usual permissions (0666 minus the umask), not mkstemp's 0600.
+    Every atomic replacement in the package goes through here (FMU zips, logs, JSON, the libcosim worker's
+    reply).
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
@@ -35,7 +38,7 @@ def atomic_write(path: "str | os.PathLike[str]", write: Callable[[BinaryIO], Non
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
-        os.chmod(tmp_name, 0o666 & ~_umask())
+        os.chmod(tmp_name, 0o666 & ~_umask() if mode is None else mode)
         os.replace(tmp_name, path)
     except BaseException:
         try:

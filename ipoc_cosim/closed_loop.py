@@ -11,6 +11,7 @@ from typing import Mapping
 
 import numpy as np
 
+from .checks import is_real, positive
 from .cosim import Connection, CosimResult, Instance, System
 from .errors import InputError
 from .params import STATE_NAMES
@@ -37,8 +38,7 @@ def x0_parameters(x0) -> dict[str, float]:
     values = list(x0)
     if len(values) != len(STATE_NAMES):
         raise InputError(f"x0 needs {len(STATE_NAMES)} numbers ({', '.join(STATE_NAMES)}), got {len(values)}")
-    if not all(isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
-               and np.isfinite(v) for v in values):
+    if not all(is_real(v) and math.isfinite(v) for v in values):
         raise InputError(f"x0 must be 4 finite numbers, got {', '.join(map(str, values))}")
     return {f"{n}0": float(v) for n, v in zip(STATE_NAMES, values)}
 
@@ -58,8 +58,7 @@ def trajectory_columns(data: np.ndarray) -> dict[str, np.ndarray]:
 def check_substeps(step: float, h_max: float, where: str = f"{PLANT}.h_max") -> int:
     """The plant FMU integrates each step h by ceil(h / h_max) RK4 sub-steps: refuse (InputError) more than
     MAX_SUBSTEPS, which would run for hours without a word. Returns the count."""
-    if not (isinstance(h_max, (int, float)) and math.isfinite(h_max) and h_max > 0):
-        raise InputError(f"{where} must be a finite number > 0 s, got {h_max!r}")
+    h_max = positive(h_max, where, "s")
     n = math.ceil(step / h_max - 1e-9)
     if n > MAX_SUBSTEPS:
         raise InputError(f"{where}={h_max:g} s with a step of {step:g} s means {n:,} RK4 sub-steps per step "

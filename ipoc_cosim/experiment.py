@@ -7,7 +7,6 @@ The wiring itself lives in :mod:`ipoc_cosim.closed_loop` (the master knows only 
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -19,6 +18,7 @@ import numpy as np
 
 from . import reference
 from .atomic import atomic_write_text, check_output_dir
+from .checks import finite, finite_or_none, positive
 from .closed_loop import PLANT, assess, closed_loop_system, trajectory_columns, x0_parameters
 from .cosim import count_steps, simulate
 from .design import Design
@@ -42,21 +42,13 @@ def compare(cols: Mapping[str, np.ndarray], ref: reference.Trajectory) -> dict[s
     return dev
 
 
-def _finite(v: float) -> float | None:
-    return v if math.isfinite(v) else None
-
-
 def check_horizon(stop_time: float, step: float) -> int:
     """The master's check of a run from t = 0: step finite > 0, stop finite, a whole number of steps.
 
     Returns the number of macro steps; raises InputError (one line) otherwise.
     """
-    for name, v in (("step", step), ("stop_time", stop_time)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise InputError(f"{name} must be a finite number of seconds, got {v!r}")
-    if step <= 0:
-        raise InputError(f"step must be a finite number > 0 s, got {step!r}")
-    return count_steps(0.0, float(stop_time), float(step))
+    stop_time = finite(stop_time, "stop_time", "s")
+    return count_steps(0.0, stop_time, positive(step, "step", "s"))
 
 
 def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_time: float = 20.0,
@@ -171,7 +163,7 @@ def _run_into(out: Path, variant: str, stop_time: float, step: float, algorithm:
             "status": result.status, "status_message": result.message,
             "level_set_through_x0": {"phi_max": phi_ext, "dphi_max": dphi_ext, "inside_box": inside},
             "certificate_min_margin": design.certificate.min_margin,
-            "metrics": {k: (_finite(v) if isinstance(v, float) else v) for k, v in m.as_dict().items()},
+            "metrics": {k: (finite_or_none(v) if isinstance(v, float) else v) for k, v in m.as_dict().items()},
             "paper_reported": REPORTED.get(name),
             "max_deviation_from_reference": {k: compare(cols, r) for k, r in refs.items()},
             "left_box": bool(np.any(cols.get("in_box", np.ones(1)) < 0.5)),

@@ -11,7 +11,6 @@ block from A_r, B_r, Z, G_r with plain matrix products and reports its smallest 
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field, replace
 from typing import Iterable
@@ -19,10 +18,10 @@ from typing import Iterable
 import cvxpy as cp
 import numpy as np
 
+from .checks import positive
 from .design import Design
 from .errors import InputError, RunError
 from .memberships import N_RULES
-from .numbers import show
 from .params import initial_state
 from .lmi_blocks import _TRIU, NZ, PAIRS, Certificate, LmiOptions, _x0, certify, lmi_blocks, split  # noqa: F401 (public here too)
 from .ts_model import TSModel
@@ -290,8 +289,7 @@ def max_alpha(model: TSModel, lam: float | None = 7.0, x0: Iterable[float] | Non
     alpha found infeasible. A coarse ``tol`` still bisects until a positive feasible alpha is found (alpha = 0
     is returned only when no alpha > ``MIN_BRACKET`` is feasible), so ``tol`` never buys a trivial answer.
     """
-    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol > 0):
-        raise InputError(f"tol must be a finite number > 0, got {show(tol)}")
+    positive(tol, "tol")
     x0t = _x0(x0)
     base = LmiOptions(alpha=0.0, lam=lam, mu=mu, region=region, x0=x0t)
     t0 = time.perf_counter()

@@ -12,6 +12,7 @@ from typing import Iterable
 
 import numpy as np
 
+from .checks import is_real, non_negative, positive
 from .errors import InputError
 from .memberships import N_RULES
 from .numbers import show
@@ -49,10 +50,6 @@ class Certificate:
         return all(v > -self.tol for v in self.margins.values())
 
 
-def _real(v: object) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-
-
 def _x0(x0: Iterable[float] | None) -> tuple[float, ...] | None:
     """None, or the initial state as 4 finite floats (InputError otherwise)."""
     if x0 is None:
@@ -61,7 +58,7 @@ def _x0(x0: Iterable[float] | None) -> tuple[float, ...] | None:
         vals = tuple(x0)
     except TypeError:
         raise InputError(f"x0 must be 4 finite numbers (x_d, dx_d, phi, dphi), got {show(x0)}") from None
-    if len(vals) != 4 or not all(_real(v) and math.isfinite(v) for v in vals):
+    if len(vals) != 4 or not all(is_real(v) and math.isfinite(v) for v in vals):
         raise InputError(f"x0 must be 4 finite numbers (x_d, dx_d, phi, dphi), got {', '.join(map(show, vals))}")
     return tuple(float(v) for v in vals)
 
@@ -78,12 +75,10 @@ class LmiOptions:
     x0: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        if not (_real(self.alpha) and math.isfinite(self.alpha) and self.alpha >= 0):
-            raise InputError(f"alpha must be a finite number >= 0 (1/s), got {show(self.alpha)}")
+        non_negative(self.alpha, "alpha", "1/s")
         for name in ("lam", "mu"):
-            v = getattr(self, name)
-            if v is not None and not (_real(v) and math.isfinite(v) and v > 0):
-                raise InputError(f"{name} must be a finite number > 0, got {show(v)}")
+            if getattr(self, name) is not None:
+                positive(getattr(self, name), name)
 
     @property
     def needs_x0(self) -> bool:

@@ -10,6 +10,7 @@ import time
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
+from .checks import positive
 from .design import Certificate, Design
 from .errors import InputError
 from .memberships import N_RULES
@@ -25,8 +26,7 @@ def lqr(model: TSModel, q: tuple[float, float, float, float] = Q_DEFAULT, r: flo
     q_arr = np.asarray(q, dtype=float)
     if q_arr.shape != (4,) or not np.all(np.isfinite(q_arr)) or np.any(q_arr <= 0):
         raise InputError(f"q must be 4 finite weights > 0, got {q!r}")
-    if not (np.isfinite(r) and r > 0):
-        raise InputError(f"r must be a finite number > 0, got {r!r}")
+    r = positive(r, "r")
     t0 = time.perf_counter()
     A, B = linearisation(model.params)
     P = solve_continuous_are(A, B, np.diag(q_arr), np.array([[r]]))

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .checks import finite, positive
 from .errors import InputError
 from .numbers import show
 
@@ -17,23 +18,6 @@ STATE_UNITS: tuple[str, ...] = ("m", "m/s", "rad", "rad/s")
 
 #: Standard gravity. The paper prints g = 0.3 m/s^2, a typo (see README, "The paper's errors").
 G_EARTH = 9.81
-
-
-def _check_finite(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a real number, got {show(value)}") from None
-    if not math.isfinite(v):
-        raise InputError(f"{name} must be finite, got {show(value)}")
-    return v
-
-
-def _check_positive(name: str, value: float, unit: str) -> float:
-    v = _check_finite(name, value)
-    if v <= 0.0:
-        raise InputError(f"{name} must be > 0 {unit}, got {show(value)}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -47,7 +31,7 @@ class Params:
 
     def __post_init__(self) -> None:
         for name, unit in (("m0", "kg"), ("m1", "kg"), ("l", "m"), ("g", "m/s^2")):
-            object.__setattr__(self, name, _check_positive(name, getattr(self, name), unit))
+            object.__setattr__(self, name, positive(getattr(self, name), name, unit))
 
     def as_dict(self) -> dict[str, float]:
         return {"m0": self.m0, "m1": self.m1, "l": self.l, "g": self.g}
@@ -61,11 +45,11 @@ class Box:
     dphi_max: float = 6.0
 
     def __post_init__(self) -> None:
-        phi_max = _check_positive("phi_max", self.phi_max, "rad")
+        phi_max = positive(self.phi_max, "phi_max", "rad")
         if phi_max >= math.pi / 2:
             raise InputError(f"phi_max must be in (0, pi/2) rad so that cos(phi_max) > 0, got {show(self.phi_max)}")
         object.__setattr__(self, "phi_max", phi_max)
-        object.__setattr__(self, "dphi_max", _check_positive("dphi_max", self.dphi_max, "rad/s"))
+        object.__setattr__(self, "dphi_max", positive(self.dphi_max, "dphi_max", "rad/s"))
 
     def contains(self, x: np.ndarray) -> np.ndarray:
         """True where the state(s) x (shape (..., 4)) lie inside the box (boundary included)."""
@@ -82,7 +66,7 @@ def initial_state(x0: "np.ndarray | list[float] | tuple[float, ...]", box: Box) 
     if arr.shape != (4,):
         raise InputError(f"x0 must have 4 entries (x_d, dx_d, phi, dphi), got shape {arr.shape}")
     for name, v in zip(STATE_NAMES, arr):
-        _check_finite(f"x0.{name}", v)
+        finite(v, f"x0.{name}")
     if not bool(box.contains(arr)):
         raise InputError(
             f"x0 must lie in the modelling box |phi| <= {box.phi_max:.6g} rad, |dphi| <= {box.dphi_max:.6g} rad/s, "

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .checks import positive
 from .design import Design
 from .errors import InputError
-from .numbers import show
 from .params import Params
 from .pdc import pdc, pdc_scalar
 from .plant import rhs, rk4_step_scalar, substeps
@@ -36,10 +36,7 @@ class Trajectory:
 
 
 def _steps(t_end: float, h: float) -> int:
-    if not (h > 0):
-        raise InputError(f"step h must be > 0 s, got {show(h)}")
-    if not (t_end > 0):
-        raise InputError(f"t_end must be > 0 s, got {show(t_end)}")
+    h, t_end = positive(h, "step h", "s"), positive(t_end, "t_end", "s")
     n = round(t_end / h)
     if abs(n * h - t_end) > 1e-9 * max(1.0, t_end):
         raise InputError(f"step h = {h:g} s does not divide the horizon t_end = {t_end:g} s")

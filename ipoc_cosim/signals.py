@@ -1,9 +1,14 @@
-"""The process's signal policy: SIGTERM (a job scheduler, ``timeout``) is handled like Ctrl-C.
+"""The process's signal policy, in one place: SIGTERM (a job scheduler, ``timeout``) is handled like Ctrl-C.
 
-Inside :func:`terminate_as_interrupt`, SIGTERM raises :class:`Terminated`, a KeyboardInterrupt, so every
-``except KeyboardInterrupt``/``finally`` that cleans up after Ctrl-C (rows so far written, extracted FMU
-folders removed) runs for SIGTERM too. :func:`exit_code` gives the shell's convention, 128 + signal number:
-130 for SIGINT, 143 for SIGTERM. Standard library only.
+* Inside :func:`terminate_as_interrupt` (the CLI's ``main``), SIGTERM raises :class:`Terminated`, a
+  KeyboardInterrupt, so every ``except KeyboardInterrupt``/``finally`` that cleans up after Ctrl-C (rows so
+  far written, extracted FMU folders removed) runs for SIGTERM too.
+* :func:`sigint_watch` (the master's run) records SIGINT and SIGTERM while FMU code runs: a pythonfmu FMU
+  catches the KeyboardInterrupt and fails the call instead, and the record tells an interrupt from an FMU
+  failure.
+* :func:`exit_code` gives the shell's convention, 128 + signal number: 130 for SIGINT, 143 for SIGTERM.
+
+Standard library only, so every layer may import it.
 """
 from __future__ import annotations
 
@@ -54,3 +59,34 @@ def terminate_as_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, old)
+
+
+#: The signals :func:`sigint_watch` records.
+WATCHED = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def sigint_watch() -> Iterator[list[int]]:
+    """Record every watched signal while the block runs (the list it yields, signal numbers), then call the
+    previous handler as usual. Needed in the main thread, where a Ctrl-C raises KeyboardInterrupt inside
+    whatever Python code runs, e.g. a pythonfmu FMU's, which catches it and fails the step instead (fmi2Fatal).
+    A signal without a Python handler (SIG_DFL, SIG_IGN: Dask workers ignore SIGINT) is not watched; outside
+    the main thread the block is plain (the list stays empty)."""
+    pressed: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield pressed
+        return
+    olds = {s: signal.getsignal(s) for s in WATCHED}
+    olds = {s: h for s, h in olds.items() if callable(h)}
+
+    def handler(signum: int, frame: Any) -> None:
+        pressed.append(signum)
+        olds[signum](signum, frame)
+
+    for s in olds:
+        signal.signal(s, handler)
+    try:
+        yield pressed
+    finally:
+        for s, h in olds.items():
+            signal.signal(s, h)

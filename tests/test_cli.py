@@ -77,7 +77,7 @@ def test_design_infeasible_is_failure_not_usage(capsys):
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["design", "--g", "-1"], "g must be > 0"),
+    (["design", "--g", "-1"], "g must be a finite number > 0 m/s^2"),
     (["design", "--x0", "0,0,1.4,0"], "modelling box"),
     (["design", "--C", "1,0,0"], "needs 4 comma-separated numbers"),
     (["design", "--alpha", "-1"], "alpha must be"),

@@ -89,7 +89,7 @@ def test_debug_shows_the_traceback_and_keeps_the_exit_code(where, capsys):
     (["--name", "two words"], "--name must be a letter followed by letters, digits or '_', got 'two words'"),
     (["--name", "2nd"], "--name must be a letter"),
     (["--name", "controller"], "is reserved"),
-    (["--g", "-1"], "g must be > 0"),
+    (["--g", "-1"], "g must be a finite number > 0 m/s^2"),
 ])
 def test_design_refuses(argv, needle, capsys):
     assert needle in bad(capsys, "design", *argv)

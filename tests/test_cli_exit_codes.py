@@ -75,7 +75,7 @@ def test_the_exit_codes_are_the_documented_ones():
 def test_library_input_errors_reach_the_user_as_exit_2(capsys):
     # the design core raises InputError for a bad plant (params.py), no CLI-side check in between
     assert main(["design", "--g", "-1"]) == 2
-    assert "g must be > 0" in capsys.readouterr().err
+    assert "g must be a finite number > 0 m/s^2" in capsys.readouterr().err
 
 
 # ---- the shared options -----------------------------------------------------------------------------------

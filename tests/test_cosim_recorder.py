@@ -16,7 +16,8 @@ from ipoc_cosim.cosim import (
     write_csv,
     write_npz,
 )
-from ipoc_cosim.cosim.recorder import Recorder, atomic_write_text
+from ipoc_cosim.atomic import atomic_write_text
+from ipoc_cosim.cosim.recorder import Recorder
 
 
 def structured(names, rows) -> np.ndarray:

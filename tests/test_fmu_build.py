@@ -140,7 +140,7 @@ def test_build_restores_sys_path_and_modules(tmp_path, designs):
 
 
 def test_bad_build_arguments(tmp_path, designs):
-    with pytest.raises(ValueError, match="h_max must be > 0"):
+    with pytest.raises(ValueError, match="h_max must be a finite number > 0 s"):
         build_plant_fmu(tmp_path, h_max=0.0)
     with pytest.raises(ValueError, match="finite"):
         build_plant_fmu(tmp_path, h_max=float("nan"))

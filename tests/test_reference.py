@@ -61,7 +61,7 @@ def test_jacobi_delays_by_one_step(designs):
 def test_bad_steps(designs):
     with pytest.raises(ValueError, match="does not divide"):
         R.sampled(P, designs["lqr"], X0, 1.0, 0.3)
-    with pytest.raises(ValueError, match="step h must be > 0"):
+    with pytest.raises(ValueError, match="step h must be a finite number > 0 s"):
         R.sampled(P, designs["lqr"], X0, 1.0, 0.0)
     with pytest.raises(ValueError, match="semantics"):
         R.sampled(P, designs["lqr"], X0, 1.0, 0.1, semantics="parallel")

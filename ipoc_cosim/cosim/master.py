@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import hashlib
-import math
 import os
 import sys
 import time as _time
@@ -30,12 +29,13 @@ from pathlib import Path
 from typing import Any, Self
 
 from ..atomic import check_output_file
+from ..checks import finite, positive
 from ..errors import RunError
 from ..numbers import show
 from ..signals import describe as describe_signal
+from ..signals import sigint_watch
 from .errors import CosimError, CosimInterrupted, SystemSpecError
 from .fmu import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
-from .interrupts import sigint_watch
 from .recorder import CosimResult, PathLike, Recorder, write_csv, write_npz
 from .schedule import Op, Schedule, build_schedule
 from .system import ALGORITHMS, Instance, System, group_parameter_overrides
@@ -56,9 +56,7 @@ ParameterOverrides = Mapping[str, Mapping[str, float | int | bool | str]]
 def _check_step(step: float | None) -> float:
     if step is None:
         raise SystemSpecError("no communication step given (argument 'step' or the system file's \"step\")")
-    if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
-        raise SystemSpecError(f"step must be a finite number > 0 s, got {show(step)}")
-    return float(step)
+    return positive(step, "step", "s", error=SystemSpecError)
 
 
 def _check_algorithm(algorithm: str) -> str:
@@ -68,9 +66,7 @@ def _check_algorithm(algorithm: str) -> str:
 
 
 def _check_time(value: Any, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SystemSpecError(f"{what} must be a finite number of seconds, got {show(value)}")
-    return float(value)
+    return finite(value, what, "s", error=SystemSpecError)
 
 
 def count_steps(start: float, stop: float, step: float) -> int:

@@ -1,7 +1,7 @@
 """Result logging: preallocated row buffers, the CosimResult container, CSV/npz files.
 
 All files are written atomically: to a temporary file in the destination folder,
-flushed and fsync'ed, then moved over the destination with os.replace.
+flushed and fsync'ed, then moved over the destination (:func:`ipoc_cosim.atomic.atomic_write`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-from ..atomic import atomic_write, atomic_write_text  # noqa: F401  (re-exported)
+from ..atomic import atomic_write
 
 PathLike = str | os.PathLike
 

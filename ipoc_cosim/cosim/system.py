@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..atomic import atomic_write_text
 from .errors import SystemSpecError
-from .recorder import atomic_write_text
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 ParameterValue = float | int | bool | str

@@ -15,12 +15,12 @@ from __future__ import annotations
 import ast
 import hashlib
 import os
-import tempfile
 import uuid
 import zipfile
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import BinaryIO, Iterable, Mapping
 
+from ..atomic import atomic_write
 from ..errors import InputError
 from .errors import FmuBuildError
 
@@ -61,22 +61,17 @@ def write_zip(path: "str | os.PathLike[str]", files: Mapping[str, bytes]) -> Pat
     for name in files:
         if not name or name.startswith("/") or "\\" in name or name.endswith("/") or ".." in name.split("/"):
             raise InputError(f"archive name {name!r} must be a relative file path with '/' separators")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, part = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as fh, zipfile.ZipFile(fh, "w") as zf:
+
+    def write(fh: BinaryIO) -> None:
+        with zipfile.ZipFile(fh, "w") as zf:
             for name in sorted(files):
                 info = zipfile.ZipInfo(name, date_time=ZIP_DATE_TIME)
                 info.external_attr = _mode(name) << 16
                 info.create_system = 3  # unix, so the modes are read back
                 info.compress_type = zipfile.ZIP_DEFLATED
                 zf.writestr(info, files[name], compress_type=zipfile.ZIP_DEFLATED, compresslevel=9)
-        os.chmod(part, 0o644)  # mkstemp makes 0600
-        os.replace(part, path)
-    except BaseException:
-        Path(part).unlink(missing_ok=True)
-        raise
-    return path
+
+    return atomic_write(path, write, mode=0o644)  # a fixed mode: the build is reproducible
 
 
 # ---- what a pythonfmu FMU carries in resources/ -------------------------------------------------------

@@ -17,6 +17,7 @@ import re
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Iterable, Literal, Mapping, Sequence
 
+from ..checks import finite, positive
 from ..errors import InputError
 
 if TYPE_CHECKING:  # the table is built from these; the design core never imports this package
@@ -274,13 +275,6 @@ def _real(name: str, causality: str, variability: str, initial: str | None, unit
                     None if start is None else float(start), description, **kw)  # type: ignore[arg-type]
 
 
-def _finite(name: str, value: object) -> float:
-    v = float(value)  # type: ignore[arg-type]
-    if not math.isfinite(v):
-        raise InputError(f"{name} must be finite, got {value!r}")
-    return v
-
-
 # ---- the plant --------------------------------------------------------------------------------------
 def plant_interface(params: "Params", x0: Sequence[float], h_max: float) -> Interface:
     """The plant FMU ``IpocPlant``: eq. (4), input u (N), the state as outputs, the parameters m0, m1 (kg),
@@ -290,10 +284,8 @@ def plant_interface(params: "Params", x0: Sequence[float], h_max: float) -> Inte
 
     if not isinstance(params, Params):
         raise TypeError(f"params must be an ipoc_cosim.params.Params, got {type(params).__name__}")
-    h_max = _finite("h_max", h_max)
-    if h_max <= 0.0:
-        raise InputError(f"h_max must be > 0 s, got {h_max!r}")
-    x0 = tuple(_finite(f"x0[{i}]", v) for i, v in enumerate(x0))
+    h_max = positive(h_max, "h_max", "s")
+    x0 = tuple(finite(v, f"x0[{i}]") for i, v in enumerate(x0))
     if len(x0) != 4:
         raise InputError(f"x0 must have 4 entries (x_d, dx_d, phi, dphi), got {len(x0)}")
 
@@ -465,7 +457,7 @@ def controller_interface_from_values(model_name: str, description: str, *, K: Se
                                    f"Lyapunov matrix entry ({STATE_NAMES[i]}, {STATE_NAMES[j]}), V = x^T Q x"))
     for name, un, desc in _META_REALS:
         if metadata.get(name) is not None:
-            variables.append(_real(name, "local", "constant", exact, un, _finite(name, metadata[name]), desc))
+            variables.append(_real(name, "local", "constant", exact, un, finite(metadata[name], name), desc))
     variables += [
         Variable("in_box", "Boolean", out, "discrete", calc, None, None,
                  "True while |phi| <= phi_max and |dphi| <= dphi_max (the T–S model is exact there)",

@@ -16,6 +16,7 @@ def main(argv: list[str]) -> int:
     request, reply = argv
     with open(request, "rb") as handle:
         kind, kwargs = pickle.load(handle)
+    from ipoc_cosim.atomic import atomic_write
     from ipoc_cosim.interop import libcosim
 
     try:
@@ -27,10 +28,7 @@ def main(argv: list[str]) -> int:
     except Exception as exc:  # noqa: BLE001 — an exception that does not pickle: keep its text
         data = pickle.dumps((False, libcosim.LibcosimError(f"{type(outcome[1]).__name__}: {outcome[1]}"
                                                            if not outcome[0] else f"unpicklable result: {exc}")))
-    tmp = reply + ".part"
-    with open(tmp, "wb") as handle:
-        handle.write(data)
-    os.replace(tmp, reply)
+    atomic_write(reply, lambda handle: handle.write(data))
     return 0
 
 

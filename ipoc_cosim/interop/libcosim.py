@@ -52,7 +52,6 @@ The price is a process start (0.3–0.5 s here). ``isolate=False`` runs in the c
 from __future__ import annotations
 
 import ctypes
-import math
 import os
 import tempfile
 import time as _time
@@ -65,6 +64,7 @@ from typing import Any
 
 import numpy as np
 
+from ..checks import finite, positive
 from ..cosim import CosimResult, System, count_steps
 from ..cosim.errors import SystemSpecError
 from ..cosim.system import group_parameter_overrides
@@ -207,8 +207,7 @@ def _set_log_level(level: str) -> None:
 
 
 def _step_ns(step: float) -> int:
-    if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
-        raise SystemSpecError(f"step must be a finite number > 0 s, got {step!r}")
+    step = positive(step, "step", "s", error=SystemSpecError)
     ns = round(step * NS_PER_S)
     if ns < 1 or abs(ns - step * NS_PER_S) > 1e-3:
         raise SystemSpecError(f"libcosim counts time in nanoseconds: step {step!r} s is not a whole number of ns")
@@ -216,9 +215,7 @@ def _step_ns(step: float) -> int:
 
 
 def _time_ns(t: float, what: str) -> int:
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
-        raise SystemSpecError(f"{what} must be a finite number of seconds, got {t!r}")
-    return round(t * NS_PER_S)
+    return round(finite(t, what, "s", error=SystemSpecError) * NS_PER_S)
 
 
 def _columns(run: _Run, names: Sequence[str], log_inputs: Sequence[str]) -> list[tuple[str, int, _Var]]:

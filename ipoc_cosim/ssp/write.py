@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import atomic_write
+from ..checks import finite, positive
 from ..cosim.errors import SystemSpecError
 from ..cosim.fmu import ModelInterface
 from ..cosim.schedule import build_schedule
@@ -119,20 +120,11 @@ def export_members(system: System, parameters: ParameterOverrides | None) -> lis
 
 
 def check_experiment(step: Any, stop_time: Any, start_time: Any, algorithm: Any) -> tuple[float, float | None, float, str]:
-    import math
-
-    def number(v: Any, what: str) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise SystemSpecError(f"{what} must be a finite number of seconds, got {v!r}")
-        return float(v)
-
     if step is None:
         raise SystemSpecError("export needs a communication step (argument 'step' or the system's step)")
-    step = number(step, "step")
-    if step <= 0:
-        raise SystemSpecError(f"step must be > 0 s, got {step!r}")
-    start = number(0.0 if start_time is None else start_time, "start_time")
-    stop = None if stop_time is None else number(stop_time, "stop_time")
+    step = positive(step, "step", "s", error=SystemSpecError)
+    start = finite(0.0 if start_time is None else start_time, "start_time", "s", error=SystemSpecError)
+    stop = None if stop_time is None else finite(stop_time, "stop_time", "s", error=SystemSpecError)
     if stop is not None:
         from ..cosim import count_steps
 

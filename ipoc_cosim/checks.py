@@ -1,0 +1,56 @@
+"""The number checks every layer makes, written once: a real number (not a bool, not a string), finite,
+> 0 or >= 0, and a JSON-safe value.
+
+Each check returns the value as a ``float`` or raises ``error`` (default :class:`~ipoc_cosim.errors.InputError`;
+the master passes its :class:`~ipoc_cosim.cosim.errors.SystemSpecError`) with one line naming what, the value,
+the unit and what is allowed: ``step must be a finite number > 0 s, got 0``. numpy scalars count as real numbers
+(numpy registers them with :mod:`numbers`). Imports only :mod:`ipoc_cosim.errors` and :mod:`ipoc_cosim.numbers`.
+"""
+from __future__ import annotations
+
+import math
+import numbers as _numbers
+from typing import Any
+
+from .errors import InputError
+from .numbers import show
+
+__all__ = ["finite", "finite_or_none", "is_real", "non_negative", "positive"]
+
+
+def is_real(value: Any) -> bool:
+    """A real number: int, float or a numpy real scalar — not a bool, a string or an array."""
+    return isinstance(value, _numbers.Real) and not isinstance(value, bool)
+
+
+def _unit(unit: str | None) -> str:
+    return f" {unit}" if unit else ""
+
+
+def finite(value: Any, what: str, unit: str | None = None, *, error: type[Exception] = InputError) -> float:
+    """``value`` as a float if it is a finite real number, else ``error('<what> must be a finite number
+    [(unit)], got <value>')``."""
+    if not is_real(value) or not math.isfinite(value):
+        raise error(f"{what} must be a finite number{f' ({unit})' if unit else ''}, got {show(value)}")
+    return float(value)
+
+
+def positive(value: Any, what: str, unit: str | None = None, *, error: type[Exception] = InputError) -> float:
+    """``value`` as a float if it is a finite real number > 0, else ``error('<what> must be a finite number
+    > 0 <unit>, got <value>')``."""
+    if not is_real(value) or not math.isfinite(value) or value <= 0:
+        raise error(f"{what} must be a finite number > 0{_unit(unit)}, got {show(value)}")
+    return float(value)
+
+
+def non_negative(value: Any, what: str, unit: str | None = None, *, error: type[Exception] = InputError) -> float:
+    """``value`` as a float if it is a finite real number >= 0, else ``error('<what> must be a finite number
+    >= 0 <unit>, got <value>')``."""
+    if not is_real(value) or not math.isfinite(value) or value < 0:
+        raise error(f"{what} must be a finite number >= 0{_unit(unit)}, got {show(value)}")
+    return float(value)
+
+
+def finite_or_none(value: float) -> float | None:
+    """A float for JSON: the value if finite, else None (JSON has no inf or nan). Never raises."""
+    return float(value) if math.isfinite(value) else None
