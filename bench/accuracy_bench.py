@@ -11,7 +11,7 @@ import numpy as np
 from ipoc_cosim import reference as R
 from ipoc_cosim.cosim import Master
 from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_parameters
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 from ipoc_cosim.sampling import largest_stable_step
 
 STEPS_MS = (0.5, 1, 2, 5, 10, 20)

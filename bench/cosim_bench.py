@@ -15,7 +15,7 @@ from ipoc_cosim import reference as R
 from ipoc_cosim.cosim import Master
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
 from ipoc_cosim.memberships import memberships_scalar, premises_scalar
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 from ipoc_cosim.pdc import lyapunov_scalar
 from ipoc_cosim.plant import rk4_step_scalar, substeps
 

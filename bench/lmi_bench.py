@@ -6,7 +6,7 @@ import time
 
 from ipoc_cosim import lmi
 from ipoc_cosim.paper import ALPHA, LAM, paper_model
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 
 from .common import median_time
 from .lmi_peers import clarabel_native, straightforward_max_alpha, straightforward_problem

@@ -13,7 +13,7 @@ def hwm_kib():  # VmHWM: this process image's peak RSS (ru_maxrss would include 
         if line.startswith("VmHWM:"):
             return int(line.split()[1])
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 base = hwm_kib()
 if sys.argv[3] == "run":
     from ipoc_cosim.cosim import simulate

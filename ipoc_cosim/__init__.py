@@ -23,7 +23,8 @@ from typing import Any
 
 # public name -> module that defines it (imported on first use)
 _EXPORTS: dict[str, str] = {
-    **dict.fromkeys(("Params", "PAPER"), "params"),               # plant parameters [kg, m, m/s^2], the paper's case
+    "Params": "params",                                            # plant parameters [kg, m, m/s^2]
+    "PAPER": "paper",                                              # the paper's case: plant, box, x0
     **dict.fromkeys(("rhs", "rk4_step"), "plant"),                # the plant model, eq. (4): dx/dt and one RK4 step
     "TSModel": "ts_model",                                         # the T–S fuzzy model (16 rules)
     "paper_model": "paper",                                        # the paper's T–S model

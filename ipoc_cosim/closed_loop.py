@@ -1,4 +1,6 @@
-"""The plant ↔ controller wiring of a closed loop, as a co-simulation System (light: no LMI or build imports).
+"""The plant ↔ controller wiring of a closed loop, as a co-simulation System (light: no LMI or build imports),
+and how a closed-loop run is judged (:func:`assess`). The paper's own case is :mod:`ipoc_cosim.paper`; the
+end-to-end run is :mod:`ipoc_cosim.experiment`.
 
 Instances are named "plant" and "controller"; the log columns are "plant.x_d", …, "controller.u".
 """
@@ -15,6 +17,9 @@ from .checks import is_real, positive
 from .cosim import Connection, CosimResult, Instance, System
 from .errors import InputError
 from .params import STATE_NAMES
+
+__all__ = ["CONTROLLER", "MAX_SUBSTEPS", "PHI_FALLEN", "PLANT", "assess", "check_substeps", "closed_loop_system",
+           "trajectory_columns", "x0_parameters"]
 
 PLANT, CONTROLLER = "plant", "controller"
 PHI_FALLEN = math.pi / 2  # |phi| beyond this: the pendulum is below the horizontal, the run diverged

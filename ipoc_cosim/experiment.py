@@ -2,7 +2,8 @@
 co-simulate each controller FMU with the plant FMU, compare with the sampled-data reference, and write
 CSV logs, ``summary.json`` and figures 2–6.
 
-The wiring itself lives in :mod:`ipoc_cosim.closed_loop` (the master knows only FMI).
+The paper's case (plant, x0, designs, reported numbers) is :mod:`ipoc_cosim.paper`; the wiring of each closed
+loop is :mod:`ipoc_cosim.closed_loop` (the master knows only FMI). This module only runs the job.
 """
 from __future__ import annotations
 
@@ -25,9 +26,11 @@ from .design import Design
 from .errors import InputError
 from .fmu.build import build_all
 from .metrics import metrics
-from .paper import REPORTED, paper_designs
-from .params import PAPER, STATE_NAMES, Params
+from .paper import PAPER, REPORTED, paper_designs
+from .params import STATE_NAMES, Params
 from .plots import plot_runs
+
+__all__ = ["check_horizon", "compare", "format_table", "run_paper"]
 
 ALGORITHM_SEMANTICS = {"gauss-seidel": "gauss-seidel", "jacobi": "jacobi"}
 

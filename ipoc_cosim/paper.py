@@ -1,13 +1,30 @@
-"""The paper's case (section IV): the three designs compared in the figures, and the values it reports."""
+"""The paper's case (section IV), in one place: its plant, box and initial state (:data:`PAPER`), the Theorem 2
+settings (:data:`ALPHA`, :data:`LAM`), the three designs the figures compare (:func:`paper_designs`) and the
+numbers the paper reports for them (:data:`REPORTED`).
+
+The wiring of a closed loop is :mod:`ipoc_cosim.closed_loop`; the end-to-end run (designs → FMUs →
+co-simulations → figures) is :mod:`ipoc_cosim.experiment`. Light to import: the LMI solver loads only when
+:func:`paper_designs` runs.
+"""
 from __future__ import annotations
 
-from .design import Design
-from .lmi import theorem1, theorem2
-from .lqr import lqr
-from .params import PAPER, Params, Preset
+import math
+from typing import TYPE_CHECKING
+
+from .params import G_EARTH, Box, Params, Preset
 from .ts_model import TSModel
 
-#: Theorem 2 settings of section IV.
+if TYPE_CHECKING:
+    from .design import Design
+
+__all__ = ["ALPHA", "LAM", "PAPER", "REPORTED", "paper_designs", "paper_model"]
+
+#: Section IV: cart m0 = 1.5 kg, pendulum m1 = 0.3 kg, l = 0.3 m, the modelling box |phi| <= pi/3 rad,
+#: |dphi| <= 6 rad/s and x0 = (0, 0, pi/6, 0), with g = 9.81 m/s^2 instead of the printed 0.3 (docs/design.md).
+PAPER = Preset(params=Params(m0=1.5, m1=0.3, l=0.3, g=G_EARTH), box=Box(phi_max=math.pi / 3, dphi_max=6.0),
+               x0=(0.0, 0.0, math.pi / 6, 0.0))
+
+#: Theorem 2 settings of section IV: decay rate alpha (1/s) and output bound lambda on y = [x_d; phi].
 ALPHA = 0.9
 LAM = 7.0
 
@@ -24,8 +41,11 @@ def paper_model(variant: str = "exact", params: Params | None = None, preset: Pr
 
 
 def paper_designs(variant: str = "exact", params: Params | None = None, solver: str = "CLARABEL",
-                  preset: Preset = PAPER) -> dict[str, Design]:
+                  preset: Preset = PAPER) -> "dict[str, Design]":
     """Theorem 1, Theorem 2 (alpha = 0.9, lambda = 7, C = [x_d; phi], x0 of the paper) and the LQR baseline."""
+    from .lmi import theorem1, theorem2
+    from .lqr import lqr
+
     model = paper_model(variant, params, preset)
     return {
         "theorem1": theorem1(model, solver=solver),

@@ -1,4 +1,5 @@
-"""Physical parameters, the modelling box and the paper's preset (section IV).
+"""Physical parameters, the modelling box and a problem set-up (:class:`Preset`); the paper's own preset is
+:data:`ipoc_cosim.paper.PAPER`.
 
 State order everywhere: x = [x_d (m), dx_d (m/s), phi (rad), dphi (rad/s)].
 """
@@ -16,7 +17,7 @@ from .numbers import show
 STATE_NAMES: tuple[str, ...] = ("x_d", "dx_d", "phi", "dphi")
 STATE_UNITS: tuple[str, ...] = ("m", "m/s", "rad", "rad/s")
 
-#: Standard gravity. The paper prints g = 0.3 m/s^2, a typo (see README, "The paper's errors").
+#: Standard gravity. The paper prints g = 0.3 m/s^2, a typo (docs/design.md, "The paper's errors").
 G_EARTH = 9.81
 
 
@@ -85,7 +86,3 @@ class Preset:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x0", tuple(float(v) for v in initial_state(self.x0, self.box)))
-
-
-#: The paper's section IV, with g = 9.81 m/s^2 instead of the printed 0.3.
-PAPER = Preset()

@@ -16,7 +16,7 @@ import pytest
 from fmpy import read_model_description
 
 import memcheck
-from ipoc_cosim.interop.native import embedding_environment, libpython_path
+from ipoc_cosim.interop.libpython import embedding_environment, libpython_path
 from ipoc_cosim.pdc import pdc
 
 pytestmark = pytest.mark.slow  # compiles a C host, runs valgrind, builds the paper FMUs

@@ -293,7 +293,7 @@ def test_fatal_then_master_recovers_on_next_run(fmus):
 
 
 def test_failure_during_initialization_then_reset(fmus, tmp_path, monkeypatch):
-    from ipoc_cosim.cosim import fmu as fmu_module
+    from ipoc_cosim.cosim import binding as fmu_module
 
     original = fmu_module.Slave.exit_initialization_mode
 

@@ -41,7 +41,7 @@ def test_summary_mentions_key_numbers(designs):
 
 def test_level_set_extent(designs):
     import math
-    from ipoc_cosim.params import PAPER
+    from ipoc_cosim.paper import PAPER
     d = designs["theorem2"]
     phi, dphi, inside = d.level_set_extent(PAPER.x0)
     # brute force: the largest |phi| on the ellipsoid x^T Q x = c is sqrt(c Z33)

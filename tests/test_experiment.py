@@ -8,7 +8,8 @@ from ipoc_cosim import reference as R
 from ipoc_cosim.cosim import Master, simulate
 from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_parameters
 from ipoc_cosim.experiment import run_paper
-from ipoc_cosim.params import PAPER, STATE_NAMES
+from ipoc_cosim.paper import PAPER
+from ipoc_cosim.params import STATE_NAMES
 
 pytestmark = pytest.mark.slow  # builds the paper FMUs, 20 s co-simulations
 

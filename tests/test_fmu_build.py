@@ -27,7 +27,8 @@ from ipoc_cosim.fmu.interface import (BOUND_NAMES, K_NAMES, Q_NAMES, controller_
 from ipoc_cosim.fmu.model_description import model_description_xml
 from ipoc_cosim.fmu.pythonfmu import package_version
 from ipoc_cosim.fmu.validate import fmutool_check, validate_fmu
-from ipoc_cosim.params import PAPER, Params
+from ipoc_cosim.paper import PAPER
+from ipoc_cosim.params import Params
 from ipoc_cosim.pdc import pdc_scalar
 from ipoc_cosim.plant import rk4_step_scalar
 

@@ -11,7 +11,7 @@ from fmpy import read_model_description
 
 from fmu_helpers import CONTROLLERS, STATES, expect_error
 from ipoc_cosim.fmu.interface import K_NAMES
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 from ipoc_cosim.pdc import pdc, pdc_scalar
 from ipoc_cosim.plant import rk4_step_scalar
 

@@ -16,7 +16,8 @@ from ipoc_cosim.fmu.bundling import ZIP_DATE_TIME, content_guid, write_zip
 from ipoc_cosim.fmu.interface import (Interface, Unit, Variable, controller_interface, controller_model_name,
                                       plant_interface)
 from ipoc_cosim.fmu.model_description import ModelDescriptionError, model_description_xml
-from ipoc_cosim.params import PAPER, Box, Params
+from ipoc_cosim.paper import PAPER
+from ipoc_cosim.params import Box, Params
 
 GUID = "{12345678-1234-8234-9234-123456789abc}"
 

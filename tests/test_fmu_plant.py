@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from fmu_helpers import STATES, expect_error
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 from ipoc_cosim.plant import rhs_scalar, rk4_step_scalar, substeps
 
 pytestmark = pytest.mark.slow  # builds the paper FMUs

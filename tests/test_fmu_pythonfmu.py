@@ -8,7 +8,7 @@ import math
 import pytest
 
 from fmu_helpers import STATES, expect_error
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 from ipoc_cosim.plant import rhs_scalar
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus, unzipped, open_fmu

@@ -20,7 +20,8 @@ from ipoc_cosim.cosim import CosimResult, Instance, System, simulate  # noqa: E4
 from ipoc_cosim.cosim.errors import SystemSpecError  # noqa: E402
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters  # noqa: E402
 from ipoc_cosim.interop import libcosim  # noqa: E402
-from ipoc_cosim.params import PAPER, STATE_NAMES  # noqa: E402
+from ipoc_cosim.paper import PAPER  # noqa: E402
+from ipoc_cosim.params import STATE_NAMES  # noqa: E402
 from ipoc_cosim.pdc import pdc  # noqa: E402
 from ipoc_cosim.plant import rk4_step_scalar  # noqa: E402
 
@@ -163,7 +164,7 @@ def test_in_process_run_equals_the_isolated_one(built_fmus, runs, tmp_path):
     code = ("import sys\n"
             "from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters\n"
             "from ipoc_cosim.interop import libcosim\n"
-            "from ipoc_cosim.params import PAPER\n"
+            "from ipoc_cosim.paper import PAPER\n"
             "s = closed_loop_system(sys.argv[1], sys.argv[2], x0_parameters(PAPER.x0))\n"
             "libcosim.run_system(s, 0.5, step=1e-3, log_inputs=['plant.u'], isolate=False).to_npz(sys.argv[3])\n")
     proc = subprocess.run([sys.executable, "-c", code, str(built_fmus["plant"]), str(built_fmus["theorem2"]),

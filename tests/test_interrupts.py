@@ -9,7 +9,7 @@ from pythonfmu import Fmi2Slave
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
 from ipoc_cosim.cosim import CosimInterrupted, Master
 from ipoc_cosim.signals import sigint_watch
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus
 

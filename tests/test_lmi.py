@@ -5,7 +5,8 @@ import pytest
 
 from bench.lmi_peers import straightforward_max_alpha
 from ipoc_cosim import lmi
-from ipoc_cosim.params import PAPER, Params
+from ipoc_cosim.paper import PAPER
+from ipoc_cosim.params import Params
 from ipoc_cosim.ts_model import TSModel
 
 

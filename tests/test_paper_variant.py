@@ -4,7 +4,7 @@ import numpy as np
 
 from ipoc_cosim import reference as R
 from ipoc_cosim.metrics import metrics
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 
 
 def _metrics(design):

@@ -2,7 +2,8 @@ import math
 
 import pytest
 
-from ipoc_cosim.params import PAPER, Box, Params, Preset, initial_state
+from ipoc_cosim.paper import PAPER
+from ipoc_cosim.params import Box, Params, Preset, initial_state
 
 
 def test_paper_preset_uses_earth_gravity():

@@ -2,7 +2,7 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 from ipoc_cosim.plant import rhs, rhs_scalar, rk4_step, rk4_step_scalar, substeps
 
 P = PAPER.params

@@ -58,6 +58,6 @@ def test_using_a_name_imports_only_what_it_needs():
 
 
 def test_a_submodule_import_does_not_rebind_a_public_name():
-    # ipoc_cosim.paper imports ipoc_cosim.lqr, which would set the package attribute "lqr" to the module
-    out = _fresh("import ipoc_cosim.paper, ipoc_cosim, inspect; print(inspect.isfunction(ipoc_cosim.lqr))")
+    # importing the submodule ipoc_cosim.lqr would set the package attribute "lqr" to the module
+    out = _fresh("import ipoc_cosim.lqr, ipoc_cosim, inspect; print(inspect.isfunction(ipoc_cosim.lqr))")
     assert out.strip() == "True"

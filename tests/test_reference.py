@@ -6,7 +6,7 @@ import pytest
 
 from ipoc_cosim import reference as R
 from ipoc_cosim.metrics import metrics, settling_time
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 
 P, X0 = PAPER.params, PAPER.x0
 

@@ -310,7 +310,7 @@ def test_assess_status_on_the_api(built_fmus):
 # ---- 10 (master side), 14: what can be set, memory, sub-steps ------------------------------------------
 
 def test_wiring_refuses_a_constant_with_causality_and_settable():
-    from ipoc_cosim.cosim.fmu import ModelInterface, Variable
+    from ipoc_cosim.cosim.binding import ModelInterface, Variable
     from ipoc_cosim.cosim.errors import SystemSpecError
     from ipoc_cosim.cosim.wiring import Wiring
 

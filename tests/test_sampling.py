@@ -2,7 +2,7 @@
 import numpy as np
 
 from ipoc_cosim import reference as R
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 from ipoc_cosim.sampling import discretise, largest_stable_step, origin_gain, spectral_radius
 from ipoc_cosim.pdc import pdc
 

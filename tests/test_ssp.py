@@ -15,7 +15,7 @@ from ipoc_cosim.cosim import Master, System, simulate
 from ipoc_cosim.cosim.errors import SystemSpecError
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
 from ipoc_cosim.cli.cmd_export_ssp import add_parser
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 from ipoc_cosim.ssp import (NS, OSP_FILE, export_osp, export_ssp, load_system, read_ssp, schema_dir, validate_osp,
                             validate_ssd, validate_ssv)
 

@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 
 from ipoc_cosim.memberships import (BITS, memberships, memberships_scalar, premise_bounds, premises,
                                     premises_scalar, sinc)
-from ipoc_cosim.params import PAPER
+from ipoc_cosim.paper import PAPER
 from ipoc_cosim.plant import rhs
 from ipoc_cosim.ts_model import TSModel, mismatch
 

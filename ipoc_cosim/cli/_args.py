@@ -141,7 +141,8 @@ def add_plant_args(p: argparse.ArgumentParser) -> None:
 
 def params(args: argparse.Namespace) -> Any:
     """The plant parameters: the paper preset with the ``--m0 --m1 --l --g`` given."""
-    from ..params import PAPER, Params
+    from ..paper import PAPER
+    from ..params import Params
 
     base = PAPER.params.as_dict()
     for k in ("m0", "m1", "l", "g"):

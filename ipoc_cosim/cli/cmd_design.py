@@ -88,8 +88,7 @@ def _check_name(name: str) -> str:
 def cmd_design(args: argparse.Namespace) -> int:
     """Solve the design, print its summary, write ``--out``."""
     from .. import lmi
-    from ..paper import LAM
-    from ..params import PAPER
+    from ..paper import LAM, PAPER
     from ..ts_model import C_DEFAULT, TSModel, linearisation, mismatch
 
     _check_design_args(args)

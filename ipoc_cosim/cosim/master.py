@@ -35,7 +35,7 @@ from ..numbers import show
 from ..signals import describe as describe_signal
 from ..signals import sigint_watch
 from .errors import CosimError, CosimInterrupted, SystemSpecError
-from .fmu import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
+from .binding import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
 from .recorder import CosimResult, PathLike, Recorder, write_csv, write_npz
 from .schedule import Op, Schedule, build_schedule
 from .system import ALGORITHMS, Instance, System, group_parameter_overrides

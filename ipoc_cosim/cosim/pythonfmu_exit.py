@@ -13,7 +13,7 @@ with the last ``fmi2FreeInstance``), and both destructors then find an empty poi
 already runs Python the state owns no interpreter, so the call does no more than that. A later
 ``fmi2Instantiate`` on the same library makes a new state.
 
-:class:`~ipoc_cosim.cosim.fmu.Slave` calls :func:`release` when it closes an instance; importing this
+:class:`~ipoc_cosim.cosim.binding.Slave` calls :func:`release` when it closes an instance; importing this
 module registers :func:`release_all` with :mod:`atexit` for FMUs other code loaded (fmpy's
 ``simulate_fmu``, say), since Python's atexit handlers run before the C runtime's. Only pythonfmu binaries
 are touched (:func:`is_pythonfmu_binary`).

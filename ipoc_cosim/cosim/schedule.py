@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from .errors import SystemSpecError
-from .fmu import ModelInterface
+from .binding import ModelInterface
 
 
 @dataclass(frozen=True)

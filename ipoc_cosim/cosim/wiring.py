@@ -9,7 +9,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from .errors import SystemSpecError
-from .fmu import ModelInterface, Variable
+from .binding import ModelInterface, Variable
 from .schedule import Link
 from .system import Connection
 

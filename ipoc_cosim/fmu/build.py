@@ -20,7 +20,8 @@ from typing import Iterable, Literal, Mapping
 
 from ..design import Design
 from ..errors import InputError
-from ..params import PAPER, Params
+from ..paper import PAPER
+from ..params import Params
 from .errors import FmuBuildError
 from .interface import Interface, check_model_name, controller_interface, controller_model_name, plant_interface
 

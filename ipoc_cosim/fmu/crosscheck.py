@@ -36,7 +36,8 @@ import numpy as np
 from ..cosim.recorder import read_csv, write_csv
 from ..design import Design
 from ..errors import InputError
-from ..params import PAPER, Params
+from ..paper import PAPER
+from ..params import Params
 from .interface import controller_model_name
 
 __all__ = ["CrossCheck", "DEFAULT_STOP", "DEFAULT_STEP", "force_profile", "plant_case", "controller_case",

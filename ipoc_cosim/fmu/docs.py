@@ -58,7 +58,7 @@ def markdown_table(interface: Interface, *, starts: bool = True) -> str:
 def markdown() -> str:
     """docs/fmus.md: the plant (paper preset start values) and the controller layout (start values: the
     design's)."""
-    from ..params import PAPER
+    from ..paper import PAPER
 
     plant = plant_interface(PAPER.params, PAPER.x0, 1e-3)
     pdc = _controller_layout()

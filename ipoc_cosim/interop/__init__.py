@@ -1,5 +1,5 @@
 """Interoperability with other FMI tools: libcosim as a second importer (:mod:`.libcosim`) and
 what a non-Python host needs to load a pythonfmu FMU
-(:mod:`.native`). SSP/OSP reading and export live in :mod:`ipoc_cosim.ssp`,
+(:mod:`.libpython`). SSP/OSP reading and export live in :mod:`ipoc_cosim.ssp`,
 the ``export-ssp`` command in :mod:`ipoc_cosim.cli.cmd_export_ssp`.
 """

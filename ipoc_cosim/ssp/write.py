@@ -35,7 +35,7 @@ from typing import Any
 from ..atomic import atomic_write
 from ..checks import finite, positive
 from ..cosim.errors import SystemSpecError
-from ..cosim.fmu import ModelInterface
+from ..cosim.binding import ModelInterface
 from ..cosim.schedule import build_schedule
 from ..cosim.system import ALGORITHMS, Instance, ParameterValue, System, group_parameter_overrides
 from ..cosim.wiring import Wiring
