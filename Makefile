@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench figures clean
+.PHONY: run test bench figures docs clean
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is required, found " + sys.version.split()[0])'
@@ -28,6 +28,11 @@ figures: $(STAMP)
 	$(BIN)/ipoc-cosim sweep --out results/sweep --fresh --quiet
 	mkdir -p docs/figures
 	cp $(FIGURES:%=results/%.png) results/sweep/sweep_heatmap.png docs/figures/
+
+# What docs/ and bench/README.md quote from a command: the tables of `ipoc-cosim run` (docs/design.md),
+# docs/fmus.md and bench/README.md (tests check each against its command).
+docs: $(STAMP)
+	$(BIN)/python docs/generate.py
 
 bench: $(STAMP)
 	$(BIN)/python -m bench

@@ -1,6 +1,8 @@
-"""The figures the README shows (docs/figures/) are what ``ipoc-cosim run`` draws now (``make figures``)."""
+"""The figures the docs show (docs/figures/) are what ``ipoc-cosim run`` draws now (``make figures``), and the
+tables docs/design.md quotes are what it prints (``make docs``)."""
 from __future__ import annotations
 
+import importlib.util
 import shutil
 import subprocess
 import sys
@@ -16,12 +18,13 @@ RUN_FIGURES = ("fig2_cart_position.png", "fig3_cart_velocity.png", "fig4_pendulu
 TOL = 1.0
 
 
-def test_the_readme_links_the_committed_figures():
+def test_the_docs_link_the_committed_figures():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    pages = "".join(p.read_text(encoding="utf-8") for p in sorted((ROOT / "docs").glob("*.md")))
     for name in (*RUN_FIGURES, "sweep_heatmap.png"):
         assert (FIGURES / name).is_file(), name
-        assert f"](docs/figures/{name})" in readme, name
-    assert "](results/" not in readme  # results/ is git-ignored
+        assert f"](docs/figures/{name})" in readme or f"](figures/{name})" in pages, name
+    assert "](results/" not in readme + pages  # results/ is git-ignored
 
 
 @pytest.mark.skipif(shutil.which("git") is None or not (ROOT / ".git").exists(), reason="not a git checkout")
@@ -35,13 +38,38 @@ def test_what_run_and_sweep_write_is_git_ignored():
     assert tracked.split() == []
 
 
-@pytest.mark.slow
-def test_committed_figures_are_what_run_draws(tmp_path):
-    from matplotlib.testing.compare import compare_images
-
-    proc = subprocess.run([sys.executable, "-m", "ipoc_cosim.cli", "run", "--out", str(tmp_path)], cwd=ROOT,
+@pytest.fixture(scope="module")
+def fresh_run(tmp_path_factory):
+    """``ipoc-cosim run`` into a fresh folder: (the folder, its stdout)."""
+    out = tmp_path_factory.mktemp("run")
+    proc = subprocess.run([sys.executable, "-m", "ipoc_cosim.cli", "run", "--out", str(out)], cwd=ROOT,
                           capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    return out, proc.stdout
+
+
+def _generator():
+    spec = importlib.util.spec_from_file_location("docs_generate", ROOT / "docs" / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+def test_the_design_page_tables_are_what_run_prints(fresh_run, tmp_path):
+    gen = _generator()
+    blocks = gen.blocks((ROOT / "docs" / "design.md").read_text(encoding="utf-8"))
+    table = "\n".join(line for line in fresh_run[1].splitlines() if line.startswith("|"))
+    assert blocks["ipoc-cosim run"] == table, "docs/design.md is stale: run `make docs`"
+    paper = gen.run_table(tmp_path / "paper", *gen.RUN_TABLES["ipoc-cosim run --model paper"])
+    assert blocks["ipoc-cosim run --model paper"] == paper, "docs/design.md is stale: run `make docs`"
+
+
+@pytest.mark.slow
+def test_committed_figures_are_what_run_draws(fresh_run):
+    from matplotlib.testing.compare import compare_images
+
+    tmp_path = fresh_run[0]
     for name in RUN_FIGURES:
         diff = compare_images(str(FIGURES / name), str(tmp_path / name), tol=TOL, in_decorator=True)
         assert diff is None, f"docs/figures/{name} is stale (run `make figures`): RMS {diff['rms']:.2f} > {TOL}"

@@ -1,0 +1,102 @@
+"""Regenerate what docs/ and bench/README.md quote from a command (``make docs``); tests check each part.
+
+* ``docs/design.md``: between ``<!-- BEGIN: <command> -->`` and ``<!-- END: <command> -->`` the table that
+  ``ipoc-cosim run`` and ``ipoc-cosim run --model paper`` print (``tests/test_figures.py`` compares with a
+  fresh run);
+* ``docs/fmus.md``: ``python -m ipoc_cosim.fmu --markdown`` (``tests/test_docs_fmus.py``);
+* ``bench/README.md``: a fixed header, ``python -m bench --report`` (the tables of ``bench/results.json``)
+  and a fixed reading (``tests/test_docs.py``).
+
+Usage: ``python docs/generate.py [--no-run]`` (``--no-run``: skip the two ``run`` tables, about 45 s).
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGN = ROOT / "docs" / "design.md"
+BENCH_README = ROOT / "bench" / "README.md"
+#: The commands whose printed table docs/design.md shows (the block names in its markers).
+RUN_TABLES = {"ipoc-cosim run": (), "ipoc-cosim run --model paper": ("--model", "paper")}
+
+BENCH_HEADER = """\
+# Benchmarks
+
+`make bench` (`python -m bench`) measures and writes `bench/results.json` (machine, versions, medians). This
+page is `python -m bench --report`, the tables of the stored `bench/results.json`, between a fixed header and
+a fixed reading (`make docs` rewrites it; `tests/test_docs.py` checks it is current). Speed is measured as
+ratios between peers in one run; the tests never assert wall-clock time.
+
+"""
+BENCH_READING = """
+Reading it:
+- LMI synthesis: the blocks are affine maps built once in numpy (`lmi_blocks.py`), so cvxpy compiles one
+  `F v + c` per block instead of a tree of matrix products; α, λ², μ² are DPP parameters, so a re-solve skips
+  compilation; the bisection of `max_alpha` brackets from α = 2 upwards.
+- Co-simulation: the FMI-overhead row compares the master with the same kernels in a plain Python loop. With
+  pythonfmu FMUs the FMI calls of a macro step alone cost about as much as the whole in-process step (the note
+  under the table), which bounds the ratio from below; the native FMUs
+  ([docs/native-fmus.md](../docs/native-fmus.md)) remove most of that cost. The master calls the raw `fmi2*` functions with preallocated ctypes buffers and no per-step
+  allocation; the slaves keep the hot path on plain floats.
+- The co-simulated largest stabilising step sits just under the linearised bound; with the one-step delay
+  of Jacobi the bound is smaller.
+"""
+
+
+def run_table(out_dir: Path, *extra: str) -> str:
+    """The markdown table ``ipoc-cosim run [extra]`` prints (its stdout lines starting with '|')."""
+    proc = subprocess.run([sys.executable, "-m", "ipoc_cosim.cli", "run", "--quiet", "--out", str(out_dir), *extra],
+                          cwd=ROOT, capture_output=True, text=True, timeout=900, check=True)
+    return "\n".join(line for line in proc.stdout.splitlines() if line.startswith("|"))
+
+
+def blocks(text: str) -> dict[str, str]:
+    """{command: the text between its BEGIN and END markers, stripped} of a page."""
+    found = re.findall(r"<!-- BEGIN: (.+?) -->\n(.*?)<!-- END: \1 -->", text, flags=re.S)
+    return {name: body.strip() for name, body in found}
+
+
+def replace_block(text: str, name: str, body: str) -> str:
+    """``text`` with the block ``name`` holding ``body``."""
+    begin, end = f"<!-- BEGIN: {name} -->\n", f"<!-- END: {name} -->"
+    i, j = text.index(begin) + len(begin), text.index(end)
+    return text[:i] + body.strip() + "\n" + text[j:]
+
+
+def bench_readme() -> str:
+    """bench/README.md as it should be now."""
+    report = subprocess.run([sys.executable, "-m", "bench", "--report"], cwd=ROOT, capture_output=True, text=True,
+                            timeout=300, check=True).stdout
+    return BENCH_HEADER + report.strip() + "\n" + BENCH_READING
+
+
+def fmus_markdown() -> str:
+    """docs/fmus.md as it should be now."""
+    return subprocess.run([sys.executable, "-m", "ipoc_cosim.fmu", "--markdown"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300, check=True).stdout
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--no-run", action="store_true", help="skip the tables of ipoc-cosim run (docs/design.md)")
+    args = ap.parse_args(argv)
+    if not args.no_run:
+        text = DESIGN.read_text(encoding="utf-8")
+        with tempfile.TemporaryDirectory(prefix="ipoc_docs_") as tmp:
+            for k, (name, extra) in enumerate(RUN_TABLES.items()):
+                text = replace_block(text, name, run_table(Path(tmp) / f"run{k}", *extra))
+        DESIGN.write_text(text, encoding="utf-8")
+        print(f"wrote {DESIGN.relative_to(ROOT)}")
+    (ROOT / "docs" / "fmus.md").write_text(fmus_markdown(), encoding="utf-8")
+    BENCH_README.write_text(bench_readme(), encoding="utf-8")
+    print("wrote docs/fmus.md, bench/README.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""The README is a front door (short, no number a command could change) and every generated page is its
+generator's output now (docs/generate.py; the tables of ``ipoc-cosim run`` in docs/design.md are checked
+against a fresh run in tests/test_figures.py, which runs it anyway)."""
+from __future__ import annotations
+
+import importlib.util
+import re
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+
+
+def _generator():
+    spec = importlib.util.spec_from_file_location("docs_generate", ROOT / "docs" / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _prose_numbers(text: str) -> set[str]:
+    """The numbers of a markdown page outside code blocks, inline code and link targets."""
+    text = re.sub(r"```.*?```", "", text, flags=re.S)
+    text = re.sub(r"\]\([^)]*\)", "]", text)
+    text = re.sub(r"`[^`]*`", "", text)
+    return set(re.findall(r"(?<![\w.])\d+(?:\.\d+)?", text))
+
+
+def _allowed() -> dict[str, str]:
+    """Every number the README may quote, with where it comes from; each is checked where it can be."""
+    from ipoc_cosim.cli import _args, build_parser
+    from ipoc_cosim.paper import ALPHA, LAM, PAPER
+
+    run = build_parser().parse_args(["run"])
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    assert project["requires-python"] == ">=3.11"
+    assert (ALPHA, LAM, PAPER.params.g) == (0.9, 7.0, 9.81)
+    assert (run.stop, run.step) == (20.0, 1e-3)
+    assert (_args.EXIT_FAILURE, _args.EXIT_USAGE, _args.EXIT_DIVERGED, _args.EXIT_SIGINT, _args.EXIT_SIGTERM) == (
+        1, 2, 3, 130, 143)
+    return {
+        "3.11": "requires-python", "0.9": "paper.ALPHA", "7": "paper.LAM", "9.81": "paper.PAPER.params.g",
+        "20": "run --stop default (s)", "1": "run --step default (ms); Theorem 1; exit code 1",
+        "0": "exit code 0", "2": "exit code 2; Theorem 2; Fig. 2", "3": "exit code 3", "130": "SIGINT exit",
+        "143": "SIGTERM exit", "4": "eq. (4); Fig. 4", "6": "Fig. 6", "2.0": "FMI 2.0", "1.0": "SSP 1.0",
+        "2023": "the paper's year", "13": "the paper's volume", "4.0": "CC-BY 4.0", "10.48084": "the paper's DOI",
+    }
+
+
+def test_the_readme_is_short():
+    assert len(README.read_text(encoding="utf-8").splitlines()) <= 150
+
+
+def test_the_readme_quotes_no_volatile_number():
+    numbers = _prose_numbers(README.read_text(encoding="utf-8"))
+    stray = sorted(numbers - set(_allowed()))
+    assert stray == [], (f"README numbers not backed by a constant: {stray}; put results in a generated docs page "
+                         f"(docs/generate.py) or add the number with its source to _allowed()")
+
+
+def test_the_prose_number_finder_finds_numbers():
+    assert _prose_numbers("a 0.395 m peak, `0.1` and [x](a/1.5.md), ```\n7\n```, 2.9 s") == {"0.395", "2.9"}
+
+
+def test_bench_readme_is_the_report_of_the_stored_results():
+    assert (ROOT / "bench" / "README.md").read_text(encoding="utf-8") == _generator().bench_readme()
+
+
+#: Pages linked before the branch that writes them is merged (native: docs/native-fmus.md); emptied at merge.
+PENDING_PAGES = {"docs/native-fmus.md"}
+
+
+@pytest.mark.parametrize("page", ["README.md", *(f"docs/{p.name}" for p in sorted((ROOT / "docs").glob("*.md"))),
+                                  "bench/README.md"])
+def test_relative_links_resolve(page):
+    path = ROOT / page
+    for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", path.read_text(encoding="utf-8")):
+        if "://" in target:
+            continue
+        resolved = (path.parent / target).resolve()
+        rel = resolved.relative_to(ROOT).as_posix()
+        assert resolved.exists() or rel in PENDING_PAGES, f"{page}: broken link {target}"
+
+
+def test_pending_pages_are_still_pending():
+    present = sorted(p for p in PENDING_PAGES if (ROOT / p).exists())
+    assert present == [], f"now present, drop from PENDING_PAGES: {present}"
+
+
+def test_the_design_page_has_both_run_tables():
+    blocks = _generator().blocks((ROOT / "docs" / "design.md").read_text(encoding="utf-8"))
+    assert set(blocks) == set(_generator().RUN_TABLES)
+    for body in blocks.values():
+        rows = body.splitlines()
+        assert rows[0].startswith("| design |") and len(rows) >= 4, body
