@@ -96,3 +96,49 @@ def test_the_design_page_has_both_run_tables():
     for body in blocks.values():
         rows = body.splitlines()
         assert rows[0].startswith("| design |") and len(rows) >= 4, body
+
+
+# ---- the numbers docs/design.md quotes from `ipoc-cosim design` ---------------------------------------------
+
+_NUM = r"([-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?)"
+#: (command, the number in its output, the same number quoted in docs/design.md)
+DESIGN_NUMBERS = [
+    (["design", "--max-alpha", "--g", "0.3"], rf"alpha = {_NUM}", rf"the largest α is {_NUM}"),
+    (["design"], rf"poles .*\+{_NUM}$", rf"unstable open-loop pole is {_NUM} rad/s"),
+    (["design", "--max-alpha", "--g", "0.3"], rf"poles .*\+{_NUM}$", rf"{_NUM} rad/s with `--g 0.3`"),
+    (["design"], rf"over the box {_NUM}", rf"reproduces eq\. \(4\) to {_NUM} over the box"),
+    (["design", "--model", "paper"], rf"over the box {_NUM}", rf"misses it by ≈ {_NUM}"),
+    (["design"], rf"reaches \|phi\| <= {_NUM} rad", rf"reaches \|φ\| ≤ {_NUM} rad"),
+    (["design"], rf"\|dphi\| <= {_NUM} rad/s: NOT", rf"\|φ̇\| ≤ {_NUM} rad/s, far"),
+    (["design", "--max-alpha", "--region"], rf"alpha = {_NUM}", rf"\*\*α = {_NUM}\*\*"),
+    (["design", "--max-alpha"], rf"alpha = {_NUM}", rf"`max_alpha`: {_NUM} with λ = 7"),
+    (["design", "--max-alpha", "--no-lambda"], rf"alpha = {_NUM}", rf"{_NUM} without the output bound"),
+    (["design", "--theorem", "1"], rf"over {_NUM} LMIs", rf"the {_NUM} `ipoc-cosim design --theorem 1` prints"),
+]
+
+
+def _agrees(quoted: str, printed: float) -> bool:
+    """The quoted number is the printed one rounded to the digits quoted (``≈ 12`` for 1.2e+01)."""
+    mantissa = quoted.lower().split("e")[0]
+    decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+    scale = 10 ** int(quoted.lower().split("e")[1]) if "e" in quoted.lower() else 1
+    return abs(float(quoted) - printed) <= 0.5 * 10 ** -decimals * scale * (1 + 1e-9)
+
+
+def test_the_agreement_rule():
+    assert _agrees("0.194", 0.194336) and _agrees("12", 11.7) and _agrees("5.7e-14", 5.72e-14)
+    assert not _agrees("0.195", 0.194336) and not _agrees("6e-14", 5.4e-14)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("argv, printed, quoted", DESIGN_NUMBERS, ids=lambda v: " ".join(v) if isinstance(v, list)
+                         else None)
+def test_design_page_numbers_are_what_design_prints(argv, printed, quoted, capsys):
+    from ipoc_cosim.cli import main
+
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    got = re.search(printed, out, flags=re.M)
+    page = re.search(quoted, (ROOT / "docs" / "design.md").read_text(encoding="utf-8"))
+    assert got and page, (argv, printed, quoted)
+    assert _agrees(page.group(1), float(got.group(1))), f"docs/design.md says {page.group(1)}, {argv} prints {got.group(1)}"
