@@ -15,6 +15,8 @@ from ipoc_cosim.cosim.errors import CosimError, SystemSpecError
 from ipoc_cosim.errors import InputError, RunError
 from ipoc_cosim.signals import Terminated
 
+pytest_plugins = ("fmu_fixtures",)  # built_fmus
+
 
 def _raising(monkeypatch, exc: BaseException) -> None:
     """Make ``ipoc-cosim plot`` raise ``exc``."""
@@ -135,3 +137,24 @@ def test_the_console_script_entry_point_is_cli_main():
     project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
     assert project["project"]["scripts"]["ipoc-cosim"] == "ipoc_cosim.cli:main"
     assert callable(main)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("item, message", [
+    ("controller.region=true", "controller: 'region' is a local (constant) and cannot be set; settable: K[1,1], "),
+    ("plant.phi0=pi/7", None),
+])
+def test_simulate_and_export_ssp_take_the_same_set_values(built_fmus, tmp_path, capsys, item, message):
+    # one parser: both commands refuse the same item with the same message, or both take it
+    fmus = [str(built_fmus["plant"]), str(built_fmus["theorem1"])]
+    codes, errs = [], []
+    for argv in (["simulate", *fmus, "--stop", "0.01", "--csv", str(tmp_path / "s.csv"), "--quiet"],
+                 ["export-ssp", *fmus, "--out", str(tmp_path / "s.ssp")]):
+        codes.append(main([*argv, "--set", item]))
+        errs.append(capsys.readouterr().err.strip().splitlines()[-1:] or [""])
+    if message is None:
+        assert codes == [0, 0]
+    else:
+        assert codes == [2, 2]
+        assert errs[0][0] == errs[1][0].replace("export-ssp", "simulate")
+        assert errs[0][0].startswith("ipoc-cosim simulate: error: " + message), errs
