@@ -12,6 +12,7 @@ from lxml import etree
 
 from ipoc_cosim import cli
 from ipoc_cosim.cosim import Master, System, simulate
+from ipoc_cosim.errors import InputError
 from ipoc_cosim.cosim.errors import SystemSpecError
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
 from ipoc_cosim.cli.cmd_export_ssp import add_parser
@@ -267,11 +268,13 @@ def test_export_ssp_command(built_fmus, tmp_path, capsys):
 
 
 def test_export_ssp_command_bad_input(built_fmus, tmp_path):
-    with pytest.raises(SystemSpecError, match="instance.variable=value"):
+    # the command line's own checks (cli/_args.py) raise UsageError, the SSP writer's SystemSpecError: both
+    # are InputErrors (exit 2)
+    with pytest.raises(InputError, match="instance.variable=value"):
         _cli(["export-ssp", str(built_fmus["plant"]), str(built_fmus["theorem1"]), "--set", "phi0=1"])
-    with pytest.raises(SystemSpecError, match="file not found"):
+    with pytest.raises(InputError, match="file not found"):
         _cli(["export-ssp", str(tmp_path / "nope.fmu"), str(built_fmus["theorem1"])])
-    with pytest.raises(SystemSpecError, match="takes a plant FMU and a controller FMU"):
+    with pytest.raises(InputError, match="takes a plant FMU and a controller FMU"):
         _cli(["export-ssp", str(built_fmus["plant"])])
 
 
