@@ -6,6 +6,10 @@
 * :func:`sigint_watch` (the master's run) records SIGINT and SIGTERM while FMU code runs: a pythonfmu FMU
   catches the KeyboardInterrupt and fails the call instead, and the record tells an interrupt from an FMU
   failure.
+* :func:`sigint_deferred` holds a Ctrl-C that arrives while a block runs (a journal write) and delivers it
+  after; :func:`sigint_ignored` ignores it while a block runs (spawning a local cluster's workers, which
+  inherit the disposition); :func:`ignore_sigint` is for processes that are the main process's to stop (the
+  sweep's Dask workers).
 * :func:`exit_code` gives the shell's convention, 128 + signal number: 130 for SIGINT, 143 for SIGTERM.
 
 Standard library only, so every layer may import it.
@@ -90,3 +94,53 @@ def sigint_watch() -> Iterator[list[int]]:
     finally:
         for s, h in olds.items():
             signal.signal(s, h)
+
+
+def _python_handler() -> Any:
+    """The SIGINT handler if this is the main thread and it is a Python callable, else None."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    old = signal.getsignal(signal.SIGINT)
+    return old if callable(old) else None
+
+
+@contextlib.contextmanager
+def sigint_deferred() -> Iterator[None]:
+    """Hold a SIGINT (Ctrl-C) that arrives while the block runs and deliver it to the previous handler when
+    the block ends. A plain block outside the main thread or when SIGINT has no Python handler."""
+    old = _python_handler()
+    if old is None:
+        yield
+        return
+    held: list[tuple[int, Any]] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: held.append((signum, frame)))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        if held:
+            old(*held[0])
+
+
+@contextlib.contextmanager
+def sigint_ignored() -> Iterator[bool]:
+    """SIGINT ignored while the block runs (processes started in it inherit that), restored after; yields
+    True. A plain block yielding False outside the main thread or when SIGINT has no Python handler."""
+    old = _python_handler()
+    if old is None:
+        yield False
+        return
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield True
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def ignore_sigint() -> bool:
+    """Set SIGINT to SIG_IGN for the rest of this process's life; False (nothing done) outside the main
+    thread, where Python cannot change signal handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return True

@@ -59,3 +59,48 @@ def test_sigint_watch_records_and_passes_on():
                 assert pressed == [signal.SIGINT]
                 raise
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+# ---- the other SIGINT helpers of ipoc_cosim.signals (one policy module) ----------------------------------
+
+def test_sigint_deferred_delivers_a_held_ctrl_c_after_the_block():
+    import os
+
+    from ipoc_cosim.signals import sigint_deferred
+
+    seen: list[str] = []
+    with pytest.raises(KeyboardInterrupt):
+        with sigint_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            seen.append("block finished")  # the interrupt waits for the block
+    assert seen == ["block finished"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_sigint_ignored_ignores_inside_and_restores():
+    import os
+
+    from ipoc_cosim.signals import sigint_ignored
+
+    with sigint_ignored() as ignoring:
+        assert ignoring and signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        os.kill(os.getpid(), signal.SIGINT)  # ignored: no KeyboardInterrupt
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_the_helpers_are_plain_blocks_outside_the_main_thread():
+    import threading
+
+    from ipoc_cosim.signals import ignore_sigint, sigint_ignored
+
+    out: list[object] = []
+
+    def body():
+        with sigint_ignored() as ignoring:
+            out.append(ignoring)
+        out.append(ignore_sigint())
+
+    t = threading.Thread(target=body)
+    t.start()
+    t.join()
+    assert out == [False, False]
