@@ -193,8 +193,9 @@ def test_resume_on_cluster_reuses_worker_masters(uninterrupted, designs, sweep_f
     first = run_sweep(out_dir=tmp_path, client=client, limit=5, batch_size=1, **kw,
                       on_batch=lambda done, total: seen.append(client.run(cache_size)))
     assert (first.computed, first.remaining) == (5, 4)
-    # every worker built its one Master (plant + theorem2) up front and kept reusing it
-    assert len(seen) == 5 and all(set(s.values()) == {1} and len(s) == 2 for s in seen)
+    # a worker builds its one Master (plant + theorem2) lazily on its first batch and keeps reusing it
+    assert len(seen) == 5 and all(set(s.values()) <= {0, 1} and len(s) == 2 for s in seen)
+    assert sum(seen[-1].values()) >= 1
     assert set(client.run(cache_size).values()) == {0}  # closed at the end of the sweep
     # the rest through the scheduler's address, as `--scheduler tcp://host:8786` does
     second = run_sweep(out_dir=tmp_path, scheduler=client.scheduler.address, batch_size=1, **kw)
@@ -400,7 +401,12 @@ def test_cli_sweep_resumes_and_refuses_changes(tmp_path, capsys):
     (["--tol", "-1"], r"--tol must be a finite number > 0"),
     (["--workers", "0"], r"--workers must be an integer >= 1"),
     (["--serial", "--scheduler", "tcp://localhost:8786"], r"--serial and --scheduler exclude each other"),
-    (["--scheduler", "localhost:8786"], r"--scheduler must be an address like tcp://host:8786"),
+    (["--scheduler", "no address"], r"--scheduler: expected tcp://host:port, host:port or a scheduler file"),
+    (["--scheduler", "missing/scheduler.json"], r"--scheduler: scheduler file not found"),
+    (["--scheduler", "http://localhost:8786"], r"--scheduler: unknown address"),
+    (["--wait-workers", "0", "--scheduler", "tcp://localhost:8786"], r"--wait-workers must be an integer >= 1"),
+    (["--timeout", "0", "--scheduler", "tcp://localhost:8786"], r"--timeout must be a number of seconds > 0"),
+    (["--retries", "-1"], r"--retries must be an integer >= 0"),
     (["--serial", "--workers", "2"], r"--workers sets the size of the local cluster; it does not combine"),
     (["--batch-size", "0"], r"--batch-size must be an integer >= 1"),
     (["--limit", "-3"], r"--limit must be an integer >= 1"),

@@ -187,7 +187,8 @@ def test_classify_in_box_flag(designs):
 def _row(pid: int, **kw) -> dict:
     row = {n: 0.0 for n in COLUMN_NAMES}
     row.update(point_id=pid, controller="lqr", status="ok", stabilised=True, exceeds_track=False, left_box=False,
-               message='he said "a, b"', phi0=0.1 + pid / 3, final_norm=math.inf, t_diverged=math.nan, V0=1e-300)
+               message='he said "a, b"', phi0=0.1 + pid / 3, final_norm=math.inf, t_diverged=math.nan, V0=1e-300,
+               code="0.1.0+0123456789abcdef")
     row.update(kw)
     return row
 
@@ -226,6 +227,22 @@ def test_store_append_reload_and_torn_lines(tmp_path):
         files = loaded.write_tables()
     t = read_results(files["csv"])
     assert list(t["point_id"]) == [0, 1, 2] and t["message"][0] == 'he said "a, b"'
+
+
+def test_unknown_status_with_a_valid_checksum_is_recomputed(tmp_path):
+    """A journal line whose checksum holds but whose status is not one of STATUSES is dropped like a torn
+    line (its point is computed again), instead of crashing after the tables are written."""
+    from ipoc_cosim.sweep.store import _checked, _csv_line, format_row
+
+    key = {"a": 1}
+    with Store(tmp_path, key) as st:
+        st.append([_row(0), _row(1)])
+    journal = tmp_path / JOURNAL_FILE
+    with journal.open("a") as f:
+        f.write(_checked(_csv_line(format_row(_row(2, status="bogus_status")))))
+    with Store(tmp_path, key) as loaded:
+        assert sorted(loaded.rows) == [0, 1] and loaded.dropped == 1
+        assert "bogus_status" not in journal.read_text()
 
 
 def test_store_settings_mismatch_and_foreign_files(tmp_path):

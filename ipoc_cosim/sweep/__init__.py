@@ -11,10 +11,13 @@
     report.table()["stabilised"]
 
 Modules: :mod:`.spec` (axes, sample, settings, validation), :mod:`.evaluate` (one point, classification,
-the per-worker Master cache), :mod:`.runner` (serial / Dask execution, resume, Ctrl-C), :mod:`.store`
-(files), :mod:`.region` (the certified region drawn on the figure), :mod:`.figures` (heat maps),
-:mod:`.command` (the ``ipoc-cosim sweep`` subcommand), :mod:`.worker_setup` (the local cluster's worker
-preload: SIGINT ignored).
+the per-sweep worker cache of Masters), :mod:`.batch` (the batch engine: many points at once in numpy),
+:mod:`.runner` (serial / Dask execution, retries, resume, Ctrl-C), :mod:`.cluster` (local cluster,
+scheduler addresses, waiting for workers, logging), :mod:`.probe` (the worker check, sent by value),
+:mod:`.fingerprint` (the code fingerprint), :mod:`.progress` (bar or lines), :mod:`.store` (files),
+:mod:`.region` (the certified region drawn on the figure), :mod:`.roa` (region-of-attraction areas),
+:mod:`.figures` (heat maps), :mod:`.command` (the ``ipoc-cosim sweep`` subcommand), :mod:`.worker_setup`
+(the local cluster's worker preload: SIGINT ignored).
 """
 from __future__ import annotations
 
@@ -25,8 +28,10 @@ from typing import Any
 # builds its parser) does not load the co-simulation master and fmpy.
 _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("PHI_DIVERGED", "STATUSES", "Job", "classify", "clear_cache", "run_batch"), "evaluate"),
-    **dict.fromkeys(("SweepInterrupted", "SweepReport", "auto_batch_size", "default_workers", "design_fingerprint",
-                     "local_cluster", "run_sweep", "sweep_key"), "runner"),
+    **dict.fromkeys(("Execution", "SchedulerLost", "SweepInterrupted", "SweepReport", "auto_batch_size",
+                     "design_fingerprint", "run_sweep", "sweep_key"), "runner"),
+    **dict.fromkeys(("default_workers", "local_cluster", "scheduler_target"), "cluster"),
+    **dict.fromkeys(("code_fingerprint",), "fingerprint"),
     **dict.fromkeys(("AXES", "Axis", "SweepSettings", "SweepSpec", "parse_axis"), "spec"),
     **dict.fromkeys(("COLUMN_NAMES", "COLUMNS", "NUMERIC_COLUMNS", "Store", "read_parquet_settings", "read_results"),
                     "store"),

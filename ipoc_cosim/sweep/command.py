@@ -30,6 +30,11 @@ sweep_settings.json, sweep_journal.csv (finished points; rerunning the same comm
 sweep_heatmap.png (a panel per controller over (phi0, dphi0); for the T-S designs the outline of the
 largest sublevel set x'Qx <= c* inside the modelling box, sliced at x_d = dx_d = 0). Ctrl-C keeps every
 finished point; rerun the same command to continue.
+
+Dask: every worker must run the same ipoc_cosim code (version and code hash; refused otherwise, one
+line naming it). Off a terminal progress is printed as lines (every tenth of the sweep or minute); the
+dashboard URL is printed when bokeh is installed (pip install 'ipoc-cosim[dashboard]'). Losing the
+scheduler stops the sweep (exit 1) with every finished point saved; rerun the same command to continue.
 """
 
 
@@ -60,8 +65,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     c.add_argument("--model", choices=("exact", "paper"), default="exact",
                    help="T–S model variant of the paper designs (default exact)")
     r = p.add_argument_group("simulation and judgement")
-    r.add_argument("--engine", choices=ENGINES, default="fmu",
-                   help="fmu: co-simulate the FMUs (default); reference: the sampled-data reference ODE")
+    r.add_argument("--engine", choices=ENGINES, default=None,
+                   help="fmu: co-simulate the FMUs (default); reference: the sampled-data reference, point by point; "
+                        "batch: the same loop vectorised over many points at once (default with --roa)")
     r.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     r.add_argument("--stop", type=float, default=10.0, help="horizon per point (s), default 10")
     r.add_argument("--step", type=float, default=1e-3, help="communication step (s), default 1e-3")
@@ -71,7 +77,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     e = p.add_argument_group("execution and output")
     e.add_argument("--out", "-o", default="results/sweep", help="output folder (default results/sweep)")
     e.add_argument("--serial", action="store_true", help="no Dask: evaluate in this process")
-    e.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    e.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask scheduler: tcp://host:port, host:port or a scheduler file (default: dask's "
+                        "config scheduler-address / DASK_SCHEDULER_ADDRESS when set, else a local cluster)")
+    e.add_argument("--wait-workers", type=int, metavar="N",
+                   help="wait until the scheduler has N workers (default: 1) before starting")
+    e.add_argument("--timeout", type=float, metavar="S",
+                   help="longest wait (s) for the scheduler and for its workers (default 300)")
+    e.add_argument("--retries", type=int, default=2,
+                   help="retries of a failing task before its point is stored as fmu_error (default 2)")
     e.add_argument("--workers", type=int,
                    help="local cluster workers (processes), default: the CPUs this process may use")
     e.add_argument("--batch-size", type=int, help=f"points per task (default: about {BATCHES_PER_WORKER} batches "
@@ -82,6 +96,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="heat-map colour (default outcome)")
     e.add_argument("--no-figure", action="store_true", help="do not draw the heat map")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.add_argument("--roa", action="store_true",
+                   help="region-of-attraction map: a dense (phi0, dphi0) grid per design (default 100 x 100, batch "
+                        "engine), the certified set drawn, the ratio converged area / certified area printed and "
+                        "stored in sweep_roa.json")
+    e.add_argument("--roa-size", type=int, default=None, metavar="N",
+                   help="grid values per axis of --roa (default 100)")
     p.set_defaults(func=cmd_sweep)
     return p
 
@@ -135,28 +155,48 @@ def _paper_designs(variant: str) -> dict[str, Any]:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run ``ipoc-cosim sweep``; prints a summary. Returns 0 (also when --limit leaves points pending), or
     130 after Ctrl-C once the finished points are stored (one line on stderr says how many)."""
-    from .runner import SweepInterrupted, run_sweep
+    from .runner import Execution, SweepInterrupted, run_sweep
     from .spec import SweepSettings, SweepSpec
 
     check_output_dir(args.out, "--out")
     designs = _designs(args)
     first = next(iter(designs.values())).params
+    roa = bool(getattr(args, "roa", False))
+    if getattr(args, "roa_size", None) is not None and not roa:
+        raise ValueError("--roa-size needs --roa")
+    if roa:
+        if args.random is not None:
+            raise ValueError("--roa maps a grid; it does not combine with --random")
+        from .roa import ROA_SIZE, roa_axes
+
+        preset = roa_axes(designs, args.roa_size if args.roa_size is not None else ROA_SIZE)
+        for axis, text in preset.items():
+            if getattr(args, axis) is None:
+                setattr(args, axis, text)
     texts = {**{a: _axis_text(args, a) for a in DEFAULT_AXES},
              "m0": args.m0 if args.m0 is not None else repr(first.m0),
              "m1": args.m1 if args.m1 is not None else repr(first.m1),
              "l": args.l if args.l is not None else repr(first.l)}
     spec = SweepSpec.from_text(texts, samples=args.random, seed=args.seed)
-    settings = SweepSettings(engine=args.engine, stop=args.stop, step=args.step, algorithm=args.algorithm,
+    engine = args.engine or ("batch" if roa else "fmu")
+    settings = SweepSettings(engine=engine, stop=args.stop, step=args.step, algorithm=args.algorithm,
                              tol=args.tol, track_limit=args.track_limit, band=args.band, g=first.g)
     try:
-        report = run_sweep(spec, designs, args.out, settings=settings, serial=args.serial,
-                           scheduler=args.scheduler, workers=args.workers, batch_size=args.batch_size,
-                           limit=args.limit, fresh=args.fresh, progress=False if args.quiet else None,
+        ex = Execution(serial=args.serial, scheduler=args.scheduler, workers=args.workers, batch_size=args.batch_size,
+                       limit=args.limit, retries=args.retries, wait_workers=args.wait_workers, timeout=args.timeout,
+                       progress=False if args.quiet else None)
+        report = run_sweep(spec, designs, args.out, settings=settings, execution=ex, fresh=args.fresh,
                            figure=not args.no_figure, color=args.color)
     except SweepInterrupted as exc:
         print(f"ipoc-cosim sweep: {exc}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    for line in report.summary() + certified_lines(designs, report.rows):
+    lines = report.summary() + certified_lines(designs, report.rows)
+    if roa:
+        from .roa import ROA_FILE, roa_areas, roa_lines, write_roa
+
+        areas = roa_areas(spec, designs, report.rows)
+        lines += roa_lines(areas) + [f"wrote {write_roa(Path(args.out) / ROA_FILE, areas, spec)}"]
+    for line in lines:
         print(line)
     if not report.complete:
         print(f"{report.remaining} point(s) pending: rerun the same command to continue")

@@ -24,14 +24,20 @@ plant with masses m0, m1 and length l; the controller keeps its design model):
 * V0 = x0^T Q x0 with the design's Lyapunov matrix Q (for a T–S design, V0 <= c* of
   :func:`ipoc_cosim.sweep.region.certified_region` puts x0 in the certified region; not for LQR).
 
-Worker-side cache (FMU engine): a **module-level dict in the worker process** maps (sha256 of the plant
-FMU bytes, sha256 of the controller FMU bytes, step, algorithm, thread id) to a :class:`~ipoc_cosim.cosim.Master`
-built once from the bytes and reused for every later point (``Master.run`` resets the instances). It holds
-at most :data:`CACHE_SIZE` Masters (least recently used closed first); :func:`clear_cache` closes them all
-(the runner calls it on every worker at the end of a sweep, and atexit does in any process). A Master that
-a batch is still running on (:func:`leased_master`; e.g. a batch cancelled after Ctrl-C, which its worker
-thread finishes anyway) leaves the cache at once but is closed only when that batch releases it: closing
-it under a running FMU step would crash the worker.
+Worker-side cache (FMU engine): a **plain per-process dict per sweep** (:attr:`Job.sweep`, a token of one
+run of :func:`ipoc_cosim.sweep.runner.run_sweep`) maps (sha256 of the plant FMU bytes, sha256 of the
+controller FMU bytes, step, algorithm) to the Masters built from those bytes; a batch takes a free one (or
+builds one on first use: there is no separate set-up step, any process prepares itself lazily) and puts it
+back when it ends (``Master.run`` resets the instances). Threads of one worker never share a Master: each
+running batch holds its own. :func:`clear_cache` closes one sweep's Masters (the runner calls it on every
+worker when its sweep ends; other sweeps' caches stay) or all of them (atexit). A Master that a batch is
+still running on (e.g. a batch cancelled after Ctrl-C, which its worker thread finishes anyway) leaves the
+cache at once but is closed only when that batch releases it: closing it under a running FMU step would
+crash the worker.
+
+Errors: an exception other than a CosimError while evaluating a point (a bug, a worker problem) raises
+:class:`PointError` naming the point (and, on Dask, the worker); the runner retries the task and then
+records the point as ``fmu_error`` with that message (:func:`error_row`).
 """
 from __future__ import annotations
 
@@ -40,7 +46,6 @@ import contextlib
 import hashlib
 import math
 import threading
-from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any, Iterator, Mapping, Sequence
 
@@ -50,13 +55,10 @@ from ..closed_loop import CONTROLLER, PLANT, closed_loop_system
 from ..cosim import CosimError, CosimInterrupted, Master
 from ..design import Design
 from ..params import STATE_NAMES, Params
-from .spec import AXES, SweepSettings
+from .spec import AXES, STATUSES, SweepSettings
 
-STATUSES: tuple[str, ...] = ("ok", "diverged", "fmu_error")
 #: |phi| above this (rad) at any communication point: diverged.
 PHI_DIVERGED = math.pi / 2
-#: Masters kept per worker process.
-CACHE_SIZE = 8
 #: Longest message stored per point (characters).
 MESSAGE_MAX = 400
 
@@ -64,13 +66,15 @@ MESSAGE_MAX = 400
 @dataclass(frozen=True)
 class Job:
     """What a worker needs to evaluate one controller's points (pickled with every task; FMU bytes travel
-    separately). plant_key / controller_key: sha256 hex digests of the FMU bytes (FMU engine) or None."""
+    separately). plant_key / controller_key: sha256 hex digests of the FMU bytes (FMU engine) or None; sweep:
+    the token of the sweep run whose worker cache it uses."""
 
     controller: str
     design: Design
     settings: SweepSettings
     plant_key: str | None = None
     controller_key: str | None = None
+    sweep: str = ""
 
 
 def fmu_key(data: bytes) -> str:
@@ -143,110 +147,116 @@ def lyapunov_v0(design: Design, point: Sequence[float]) -> float:
 
 # ---- the Master cache -------------------------------------------------------------------------------
 class _Entry:
-    """A cached Master, how many batches are running on it, and whether it left the cache."""
+    """A cached Master, whether a batch runs on it, and whether it left the cache."""
 
-    __slots__ = ("master", "users", "retired")
+    __slots__ = ("master", "busy", "retired")
 
     def __init__(self, master: Any) -> None:
         self.master = master
-        self.users = 0
+        self.busy = False
         self.retired = False
 
 
-_MASTERS: "OrderedDict[tuple, _Entry]" = OrderedDict()
+#: sweep token -> (plant sha256, controller sha256, step, algorithm) -> the Masters built for it.
+_CACHES: dict[str, dict[tuple, list[_Entry]]] = {}
 _LOCK = threading.Lock()
 
 
-def _entry(job: Job, plant_fmu: bytes, controller_fmu: bytes, lease: bool) -> _Entry:
-    """The cache entry for this (plant, controller, step, algorithm, thread), built on first use; ``lease``
-    counts the caller as a user (release with :func:`_release`)."""
+def _key(job: Job, plant_fmu: bytes, controller_fmu: bytes) -> tuple:
     s = job.settings
-    key = (job.plant_key or fmu_key(plant_fmu), job.controller_key or fmu_key(controller_fmu), s.step,
-           s.algorithm, threading.get_ident())
+    return (job.plant_key or fmu_key(plant_fmu), job.controller_key or fmu_key(controller_fmu), s.step, s.algorithm)
+
+
+def _checkout(job: Job, plant_fmu: bytes, controller_fmu: bytes) -> _Entry:
+    """A free Master of this sweep for these FMUs and settings, marked busy; built on first use."""
+    key = _key(job, plant_fmu, controller_fmu)
     with _LOCK:
-        entry = _MASTERS.get(key)
-        if entry is not None:
-            _MASTERS.move_to_end(key)
-            entry.users += int(lease)
-            return entry
+        for entry in _CACHES.get(job.sweep, {}).get(key, ()):
+            if not entry.busy:
+                entry.busy = True
+                return entry
+    s = job.settings
     entry = _Entry(Master(closed_loop_system(plant_fmu, controller_fmu), step=s.step, algorithm=s.algorithm))
-    entry.users = int(lease)
+    entry.busy = True
     with _LOCK:
-        _MASTERS[key] = entry
-        evicted = []
-        while len(_MASTERS) > CACHE_SIZE:
-            evicted.append(_MASTERS.popitem(last=False)[1])
-    for old in evicted:
-        _retire(old)
+        _CACHES.setdefault(job.sweep, {}).setdefault(key, []).append(entry)
     return entry
 
 
-def _retire(entry: _Entry) -> bool:
-    """Close a Master that left the cache now, or (True) when its last running batch releases it."""
+def _checkin(entry: _Entry) -> None:
     with _LOCK:
-        entry.retired = True
-        busy = entry.users > 0
-    if not busy:
-        entry.master.close()
-    return busy
-
-
-def _release(entry: _Entry) -> None:
-    with _LOCK:
-        entry.users -= 1
-        close = entry.retired and entry.users == 0
+        entry.busy = False
+        close = entry.retired
     if close:
         entry.master.close()
 
 
 def cached_master(job: Job, plant_fmu: bytes, controller_fmu: bytes) -> Master:
-    """The process's Master for this (plant, controller, step, algorithm, thread), built on first use."""
-    return _entry(job, plant_fmu, controller_fmu, lease=False).master
+    """A Master of the job's sweep for these FMU bytes, step and algorithm (built on first use), left free
+    in the cache."""
+    entry = _checkout(job, plant_fmu, controller_fmu)
+    _checkin(entry)
+    return entry.master
 
 
 @contextlib.contextmanager
 def leased_master(job: Job, plant_fmu: bytes, controller_fmu: bytes) -> Iterator[Master]:
-    """:func:`cached_master`, kept open until the block ends even if the cache drops it meanwhile
-    (:func:`clear_cache` from another thread, LRU eviction)."""
-    entry = _entry(job, plant_fmu, controller_fmu, lease=True)
+    """A Master of the job's sweep held by this block alone; kept open until the block ends even if
+    :func:`clear_cache` (from another thread) drops it meanwhile."""
+    entry = _checkout(job, plant_fmu, controller_fmu)
     try:
         yield entry.master
     finally:
-        _release(entry)
+        _checkin(entry)
 
 
-def cache_size() -> int:
-    """Masters currently cached in this process."""
-    return len(_MASTERS)
-
-
-def clear_cache() -> int:
-    """Empty this process's cache: close every Master, those a batch is running on once it ends (see
-    :func:`leased_master`). Returns how many left the cache."""
+def cache_size(sweep: str | None = None) -> int:
+    """Masters currently cached in this process (of one sweep, or of all)."""
     with _LOCK:
-        entries = list(_MASTERS.values())
-        _MASTERS.clear()
-    for entry in entries:
-        _retire(entry)
+        caches = [_CACHES.get(sweep, {})] if sweep is not None else list(_CACHES.values())
+        return sum(len(v) for c in caches for v in c.values())
+
+
+def clear_cache(sweep: str | None = None) -> int:
+    """Drop one sweep's Masters (None: every sweep's) and close them, those a batch is running on once it
+    ends (see :func:`leased_master`). Returns how many left the cache."""
+    with _LOCK:
+        if sweep is None:
+            dropped = list(_CACHES.values())
+            _CACHES.clear()
+        else:
+            dropped = [_CACHES.pop(sweep, {})]
+        entries = [e for c in dropped for v in c.values() for e in v]
+        idle = []
+        for e in entries:
+            e.retired = True
+            if not e.busy:
+                idle.append(e)
+    for e in idle:
+        e.master.close()
     return len(entries)
 
 
 atexit.register(clear_cache)
 
 
-def prepare(jobs: Sequence[Job], fmus: Mapping[str, bytes | None]) -> int:
-    """Load what evaluating ``jobs`` needs in this process before the first point: the cached Masters
-    (FMU engine; ``fmus`` maps "plant" and each job's controller to its bytes) or the reference module.
-    Returns the number of Masters cached."""
-    for job in jobs[:CACHE_SIZE]:
-        if job.settings.engine == "fmu":
-            plant, ctrl = fmus.get("plant"), fmus.get(job.controller)
-            if plant is None or ctrl is None:
-                raise ValueError(f"the fmu engine needs the plant and {job.controller!r} FMU bytes")
-            cached_master(job, plant, ctrl)
-        else:
-            from .. import reference  # noqa: F401  (scipy.integrate: the first import costs ~0.3 s)
-    return cache_size()
+class PointError(RuntimeError):
+    """Evaluating a point raised something other than a CosimError. point: its id (None: the batch failed
+    before any point); worker: the Dask worker's address (None: serial)."""
+
+    def __init__(self, point: int | None, message: str, worker: str | None = None) -> None:
+        self.point, self.message, self.worker = point, message, worker
+        where = (f"worker {worker}, " if worker else "") + (f"point {point}" if point is not None else "batch")
+        super().__init__(f"{where}: {message}")
+
+    def __reduce__(self) -> tuple:
+        return (PointError, (self.point, self.message, self.worker))
+
+
+def describe(exc: BaseException) -> str:
+    """One line for an exception: its type and message (``SyntaxError: ...``, never ``None``)."""
+    text = _one_line(str(exc)) if str(exc).strip() else ""
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 # ---- evaluation -------------------------------------------------------------------------------------
@@ -290,25 +300,75 @@ def evaluate_reference(job: Job, point: Sequence[float]) -> dict[str, Any]:
     return classify(traj.t, traj.x, traj.u, job.design, s)
 
 
+def _base_row(job: Job, pid: int, point: Sequence[float]) -> dict[str, Any]:
+    row: dict[str, Any] = {"point_id": int(pid), "controller": job.controller}
+    row.update({a: float(v) for a, v in zip(AXES, point)})
+    return row
+
+
+def _finish_row(row: dict[str, Any], job: Job, point: Sequence[float]) -> dict[str, Any]:
+    from .fingerprint import code_fingerprint
+
+    row["V0"] = lyapunov_v0(job.design, point)
+    row["code"] = code_fingerprint()
+    return row
+
+
+def error_row(job: Job, pid: int, point: Sequence[float], message: str) -> dict[str, Any]:
+    """The result row of a point that could not be evaluated (status ``fmu_error``, ``message``)."""
+    row = _base_row(job, pid, point)
+    row.update(classify(np.empty(0), np.empty((0, 4)), np.empty(0), job.design, job.settings, None, message))
+    return _finish_row(row, job, point)
+
+
 def run_batch(job: Job, ids: Sequence[int], points: np.ndarray, plant_fmu: bytes | None = None,
               controller_fmu: bytes | None = None) -> list[dict[str, Any]]:
     """Evaluate a batch of one controller's points (the Dask task). ids (k,) point ids; points (k, 7)
-    in AXES order. Returns one complete result row per point (see :mod:`ipoc_cosim.sweep.store`)."""
+    in AXES order. Returns one complete result row per point (see :mod:`ipoc_cosim.sweep.store`).
+
+    Raises :class:`PointError` when a point (or the set-up before the first one) raises anything but a
+    CosimError; KeyboardInterrupt propagates."""
     points = np.asarray(points, dtype=float).reshape(-1, len(AXES))
+    if job.settings.engine == "batch":
+        from .batch import simulate
+
+        try:
+            outcomes = simulate(job.design, job.settings, points)
+        except Exception as exc:  # noqa: BLE001 — reported with the batch's first point
+            raise PointError(int(ids[0]) if len(ids) else None, describe(exc)) from None
+        return [_finish_row({**_base_row(job, pid, pt), **out}, job, pt) for pid, pt, out in zip(ids, points, outcomes)]
     with contextlib.ExitStack() as stack:
         if job.settings.engine == "fmu":
             if plant_fmu is None or controller_fmu is None:
                 raise ValueError("the fmu engine needs the plant and controller FMU bytes")
-            master = stack.enter_context(leased_master(job, plant_fmu, controller_fmu))
+            try:
+                master = stack.enter_context(leased_master(job, plant_fmu, controller_fmu))
+            except Exception as exc:  # noqa: BLE001
+                raise PointError(None, f"loading the FMUs: {describe(exc)}") from None
             evaluate = lambda pt: evaluate_fmu(master, job, pt)  # noqa: E731
         else:
             evaluate = lambda pt: evaluate_reference(job, pt)  # noqa: E731
         rows = []
         for pid, pt in zip(ids, points):
-            row: dict[str, Any] = {"point_id": int(pid), "controller": job.controller}
-            row.update({a: float(v) for a, v in zip(AXES, pt)})
-            row.update(evaluate(pt))  # a Ctrl-C raises (Master.run: CosimInterrupted even inside an FMU)
-            row["V0"] = lyapunov_v0(job.design, pt)
-            rows.append(row)
+            row = _base_row(job, pid, pt)
+            try:
+                row.update(evaluate(pt))  # a Ctrl-C raises (Master.run: CosimInterrupted even inside an FMU)
+            except (KeyboardInterrupt, CosimInterrupted):
+                raise
+            except Exception as exc:  # noqa: BLE001 — named and retried by the runner
+                raise PointError(int(pid), describe(exc)) from None
+            rows.append(_finish_row(row, job, pt))
     return rows
 
+
+def run_payload(payload: bytes, plant_fmu: bytes | None, controller_fmu: bytes | None,
+                worker: str | None) -> list[dict[str, Any]]:
+    """:func:`run_batch` on a pickled (job, ids, points) (what :mod:`.probe` hands over on a worker);
+    a :class:`PointError` gets the worker's address."""
+    import pickle
+
+    job, ids, points = pickle.loads(payload)
+    try:
+        return run_batch(job, ids, points, plant_fmu, controller_fmu)
+    except PointError as exc:
+        raise PointError(exc.point, exc.message, worker) from None

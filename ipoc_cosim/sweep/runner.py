@@ -5,14 +5,21 @@ Point ids: with n points per controller and the controllers in the given order, 
 (row i of :meth:`SweepSpec.points`) has id ``c * n + i``. Batches hold consecutive pending ids of one
 controller; ``limit`` computes only the first ``limit`` pending ids (the rest stay for a later run).
 
-Dask: by default a ``dask.distributed.LocalCluster(n_workers=default_workers(), threads_per_worker=1,
-processes=True)`` is started for the sweep (:func:`local_cluster`: dashboard on a random local port, the workers' profiler
-off, the worker processes ignore SIGINT) and closed after it; ``scheduler="tcp://host:8786"`` uses an
-existing scheduler instead (its workers must be able to import ``ipoc_cosim``). The FMUs are scattered to
-every worker once as bytes (``Client.scatter(..., broadcast=True)``); each task is one batch and reuses
-the worker's cached Master (see :mod:`ipoc_cosim.sweep.evaluate`); at the end every worker's cache is
-closed. The table does not depend on how the points were executed: it is sorted by point id and holds
-no timings.
+How a sweep runs is an :class:`Execution` (serial, a local cluster, an existing scheduler; batch size,
+retries, waiting for workers, progress). Dask (start-up and connection in :mod:`.cluster`):
+
+* every worker's code is checked before any point (:mod:`.probe`: same package version and code hash,
+  :mod:`.fingerprint`); a worker that differs or cannot import ``ipoc_cosim`` is refused with one line
+  naming it and gets no work (a worker joining later is checked by its first task, which it hands back);
+* the FMU bytes are uploaded once under names made from their SHA-256 (``ipoc-fmu-<sha256>``), so sweeps
+  sharing a scheduler never get each other's FMUs; each worker builds its Masters lazily on first use, in
+  a cache of this sweep only (:mod:`.evaluate`), cleared on every worker when the sweep ends;
+* nothing is pinned to a worker: a lost or late worker only moves work elsewhere (Dask reschedules);
+* a task that raises is retried ``retries`` times by Dask; then the failing point is stored as
+  ``fmu_error`` with the message naming the worker and the point, and the rest of its batch is resubmitted;
+* losing the scheduler stops the sweep with :class:`SchedulerLost` (one line) after storing what finished.
+
+The table does not depend on how the points were executed: it is sorted by point id and holds no timings.
 
 Ctrl-C (KeyboardInterrupt) during a sweep: the batches finished so far are in the journal, the tables
 (and the figure) are written from them, a local cluster is closed with the ``distributed`` loggers at
@@ -21,31 +28,108 @@ raises :class:`SweepInterrupted` (a KeyboardInterrupt) carrying the report.
 """
 from __future__ import annotations
 
-import contextlib
+import dataclasses
 import hashlib
 import json
 import logging
 import math
 import os
+import pickle
 import re
-import signal
 import sys
-import threading
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from ..design import Design
-from .evaluate import Job, clear_cache, fmu_key, prepare, run_batch
+from .cluster import (check_workers, connect, dashboard_line, default_workers, describe_target, local_cluster,
+                      quiet_distributed, quiet_logging, scheduler_target)
+from .evaluate import Job, PointError, clear_cache, describe, error_row, fmu_key, run_batch
+from .fingerprint import code_fingerprint, package_version
+from .progress import Progress
 from .spec import AXES, BATCHES_PER_WORKER, MAX_AUTO_BATCH, MAX_POINTS, SweepSettings, SweepSpec
 from .store import FIGURE_FILE, COLUMN_NAMES, Store, columns
 
-#: The Dask preload (module name) that makes the local cluster's worker processes ignore SIGINT.
-WORKER_SETUP = "ipoc_cosim.sweep.worker_setup"
+__all__ = ["Execution", "SchedulerLost", "SweepInterrupted", "SweepReport", "auto_batch_size", "default_workers",
+           "design_fingerprint", "local_cluster", "run_sweep", "sweep_key"]
+
 _NAME = re.compile(r"^[A-Za-z0-9_\-]+$")
+#: Largest chunk of the batch engine (points per task).
+MAX_BATCH_CHUNK = 5000
+FMU_KEY_PREFIX = "ipoc-fmu-"
+
+
+@dataclass(frozen=True)
+class Execution:
+    """How a sweep is executed (nothing here changes its results).
+
+    serial: in this process, no Dask. scheduler: an existing scheduler (``tcp://host:port``, ``host:port``
+    or a scheduler file; None: dask's config / ``DASK_SCHEDULER_ADDRESS`` if set, else a local cluster);
+    client: an existing ``distributed.Client`` (Python API); workers: size of the local cluster (default
+    :func:`default_workers`). batch_size: points per task (default :func:`auto_batch_size`); limit: compute
+    at most this many pending points. retries: Dask retries of a failing task before its point is
+    recorded as ``fmu_error``. wait_workers: workers to wait for on an existing scheduler (default 1);
+    timeout (s): longest wait for the connection and for them (default :data:`.cluster.DEFAULT_TIMEOUT`).
+    progress: None a bar on a terminal and lines otherwise, True a bar, False nothing. notify: where
+    one-line notices go (refused workers, the dashboard, retried points; default stderr).
+    """
+
+    serial: bool = False
+    scheduler: str | None = None
+    client: Any = None
+    workers: int | None = None
+    batch_size: int | None = None
+    limit: int | None = None
+    retries: int = 2
+    wait_workers: int | None = None
+    timeout: float | None = None
+    progress: bool | None = None
+    notify: Callable[[str], None] | None = None
+
+    def check(self) -> None:
+        """Raise a one-line ValueError for contradicting or invalid options."""
+        if self.serial and (self.scheduler is not None or self.client is not None):
+            raise ValueError("--serial and --scheduler exclude each other")
+        if self.scheduler is not None and self.client is not None:
+            raise ValueError("give a scheduler address or a client, not both")
+        if self.workers is not None:
+            _positive_int(self.workers, "--workers")
+            if self.serial or self.scheduler is not None or self.client is not None:
+                raise ValueError("--workers sets the size of the local cluster; it does not combine with --serial "
+                                 "or --scheduler")
+        for value, flag in ((self.batch_size, "--batch-size"), (self.limit, "--limit"),
+                            (self.wait_workers, "--wait-workers")):
+            if value is not None:
+                _positive_int(value, flag)
+        if self.wait_workers is not None and (self.serial or self.workers is not None):
+            raise ValueError("--wait-workers waits for the workers of an existing scheduler (--scheduler)")
+        if isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0:
+            raise ValueError(f"--retries must be an integer >= 0, got {self.retries!r}")
+        if self.timeout is not None and (isinstance(self.timeout, bool) or not isinstance(self.timeout, (int, float))
+                                         or not math.isfinite(self.timeout) or self.timeout <= 0):
+            raise ValueError(f"--timeout must be a number of seconds > 0, got {self.timeout!r}")
+        if self.scheduler is not None:
+            scheduler_target(self.scheduler)
+
+    def say(self, line: str) -> None:
+        if self.notify is not None:
+            self.notify(line)
+        else:
+            print(line, file=sys.stderr, flush=True)
+
+
+class SchedulerLost(RuntimeError):
+    """The Dask scheduler went away during a sweep; every finished point is stored (``report``)."""
+
+    def __init__(self, where: str, report: "SweepReport") -> None:
+        saved = len(report.rows)
+        super().__init__(f"lost the Dask scheduler {where}: {saved} of {report.n_points} point(s) saved in "
+                         f"{report.out_dir}; rerun the same command to continue")
+        self.where, self.report = where, report
 
 
 @dataclass
@@ -55,7 +139,10 @@ class SweepReport:
     n_points: all points of the sweep (every controller); skipped: already in the store when the run
     started; computed: evaluated by this run; remaining: still missing; setup_time (s): FMU loading,
     cluster start; compute_time (s): from the first batch submitted to the last stored; rows: every
-    finished point by id (also the earlier runs'); files: name → path of what was written.
+    finished point by id (also the earlier runs'); files: name → path of what was written; workers: the
+    workers (processes) that computed points in this run; dropped: damaged or invalid journal lines whose
+    points were computed again; refused: worker → why it got no work; failed: points stored as
+    ``fmu_error`` after their task failed (retried); code: this process's code fingerprint.
     """
 
     out_dir: Path
@@ -72,6 +159,9 @@ class SweepReport:
     rows: list[dict[str, Any]] = field(default_factory=list)
     files: dict[str, Path] = field(default_factory=dict)
     dropped: int = 0
+    refused: dict[str, str] = field(default_factory=dict)
+    failed: int = 0
+    code: str = ""
 
     @property
     def complete(self) -> bool:
@@ -95,7 +185,15 @@ class SweepReport:
             lines.append(f"compute {self.compute_time:.2f} s ({self.points_per_s:.2f} points/s), "
                          f"setup {self.setup_time:.2f} s")
         if self.dropped:
-            lines.append(f"dropped {self.dropped} damaged journal line(s); their points were recomputed")
+            lines.append(f"dropped {self.dropped} damaged or invalid journal line(s); their points were recomputed")
+        for addr, why in self.refused.items():
+            lines.append(f"refused worker {addr}: {why}")
+        if self.failed:
+            lines.append(f"{self.failed} point(s) failed after retries and are stored as fmu_error (see message)")
+        other = sorted({r.get("code", "") for r in self.rows} - {self.code}) if self.code else []
+        if other:
+            k = sum(r.get("code", "") != self.code for r in self.rows)
+            lines.append(f"{k} stored point(s) were computed by other code ({', '.join(other[:3])}); this is {self.code}")
         by: dict[str, dict[str, int]] = {}
         for r in self.rows:
             d = by.setdefault(r["controller"], {"points": 0, "stabilised": 0, "ok": 0, "diverged": 0,
@@ -180,18 +278,23 @@ def _fmu_bytes(fmus: Mapping[str, Any], names: Sequence[str]) -> dict[str, bytes
     return out
 
 
-def auto_batch_size(pending: int, workers: int) -> int:
-    """Points per task: about BATCHES_PER_WORKER batches per worker, between 1 and MAX_AUTO_BATCH."""
+def auto_batch_size(pending: int, workers: int, engine: str = "fmu") -> int:
+    """Points per task: about BATCHES_PER_WORKER batches per worker, between 1 and MAX_AUTO_BATCH; for the
+    batch engine two chunks per worker of at most MAX_BATCH_CHUNK points (its cost per step is mostly
+    numpy's per-call overhead, so bigger chunks are faster)."""
+    if engine == "batch":
+        return max(1, min(MAX_BATCH_CHUNK, math.ceil(pending / (2 * max(1, workers)))))
     return max(1, min(MAX_AUTO_BATCH, math.ceil(pending / (BATCHES_PER_WORKER * max(1, workers)))))
 
 
 # ---- the run ----------------------------------------------------------------------------------------
+_EXECUTION_FIELDS = {f.name for f in dataclasses.fields(Execution)}
+
+
 def run_sweep(spec: SweepSpec, designs: Mapping[str, Design], out_dir: "str | os.PathLike[str]", *,
               settings: SweepSettings | None = None, fmus: Mapping[str, "bytes | str | os.PathLike[str]"] | None = None,
-              serial: bool = False, scheduler: str | None = None, client: Any = None, workers: int | None = None,
-              batch_size: int | None = None, limit: int | None = None, fresh: bool = False,
-              progress: bool | None = None, figure: bool = True, color: str = "outcome",
-              on_batch: Callable[[int, int], None] | None = None) -> SweepReport:
+              execution: Execution | None = None, fresh: bool = False, figure: bool = True, color: str = "outcome",
+              on_batch: Callable[[int, int], None] | None = None, **options: Any) -> SweepReport:
     """Evaluate every point of ``spec`` for every design (controller) and store the results in ``out_dir``.
 
     Args:
@@ -200,21 +303,25 @@ def run_sweep(spec: SweepSpec, designs: Mapping[str, Design], out_dir: "str | os
         settings: engine, horizon, step, thresholds (default :class:`SweepSettings`).
         fmus: "plant" and each controller name → FMU path or bytes (FMU engine); default: built from the
             designs into ``out_dir/fmu``.
-        serial: evaluate in this process, no Dask. scheduler: address of an existing Dask scheduler;
-            client: an existing ``distributed.Client`` (Python API); otherwise a LocalCluster with
-            ``workers`` processes (default :func:`default_workers`), one thread each.
-        batch_size: points per task (default :func:`auto_batch_size`); limit: compute at most this many
-            pending points (the first ones by id), leaving the rest for a later run.
+        execution: how to run (:class:`Execution`); its fields may also be given as keywords
+            (``serial=True``, ``scheduler=...``, ``client=...``, ``workers=2``, ``batch_size``, ``limit``,
+            ``retries``, ``wait_workers``, ``timeout``, ``progress``, ``notify``), which override it.
         fresh: discard a previous sweep in ``out_dir``; otherwise its finished points are kept and skipped
-            (same settings required). progress: tqdm bar (None: only when stderr is a terminal).
+            (same settings required).
         figure: write the heat map (``color``: see :func:`ipoc_cosim.sweep.figures.heatmap`).
         on_batch: called as on_batch(points_done, n_points) after each stored batch (an exception there
             stops the sweep; the stored batches stay).
 
-    Raises ValueError (one line) for invalid arguments or a mismatching ``out_dir``; on Ctrl-C,
-    :class:`SweepInterrupted` once the finished points are stored and the tables written.
+    Raises ValueError (one line) for invalid arguments or a mismatching ``out_dir``; RuntimeError (one
+    line) when the cluster cannot be reached, no worker can run the sweep, or (:class:`SchedulerLost`) the
+    scheduler goes away; on Ctrl-C, :class:`SweepInterrupted` once the finished points are stored and the
+    tables written.
     """
     t_start = time.perf_counter()
+    unknown = sorted(set(options) - _EXECUTION_FIELDS)
+    if unknown:
+        raise TypeError(f"run_sweep() got unexpected keyword argument(s) {', '.join(unknown)}")
+    ex = dataclasses.replace(execution or Execution(), **options)
     settings = settings if settings is not None else SweepSettings()
     if not isinstance(spec, SweepSpec):
         raise ValueError("spec must be a SweepSpec")
@@ -222,21 +329,7 @@ def run_sweep(spec: SweepSpec, designs: Mapping[str, Design], out_dir: "str | os
         raise ValueError("settings must be a SweepSettings")
     designs = _check_designs(designs)
     spec.check(settings.track_limit)
-    if serial and (scheduler or client is not None):
-        raise ValueError("--serial and --scheduler exclude each other")
-    if scheduler is not None and client is not None:
-        raise ValueError("give a scheduler address or a client, not both")
-    if scheduler is not None and (not isinstance(scheduler, str) or "://" not in scheduler):
-        raise ValueError(f"--scheduler must be an address like tcp://host:8786, got {scheduler!r}")
-    if workers is not None:
-        _positive_int(workers, "--workers")
-        if serial or scheduler is not None or client is not None:
-            raise ValueError("--workers sets the size of the local cluster; it does not combine with --serial "
-                             "or --scheduler")
-    if batch_size is not None:
-        _positive_int(batch_size, "--batch-size")
-    if limit is not None:
-        _positive_int(limit, "--limit")
+    ex.check()
     if color not in ("outcome", "settle_phi", "settle_xd"):
         raise ValueError(f"--color must be outcome, settle_phi or settle_xd, got {color!r}")
     names = list(designs)
@@ -248,25 +341,45 @@ def run_sweep(spec: SweepSpec, designs: Mapping[str, Design], out_dir: "str | os
 
     info = {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "n_points": n_points, "points_per_controller": n,
             "controllers": {k: {"theorem": d.theorem, "variant": d.variant, "alpha": d.alpha, "lambda": d.lam}
-                            for k, d in designs.items()}, "axes": list(AXES)}
+                            for k, d in designs.items()}, "axes": list(AXES), "code": code_fingerprint()}
     with Store(out_dir, sweep_key(spec, settings, designs), info, fresh=fresh) as store:
-        return _run(store, spec, designs, points, names, settings, fmus, serial, scheduler, client, workers,
-                    batch_size, limit, progress, figure, color, on_batch, t_start)
+        run = _prepare(store, spec, designs, points, names, settings, fmus, ex, on_batch, t_start)
+        return _execute(run, store, spec, designs, settings, figure, color)
 
 
-def _run(store: Store, spec: SweepSpec, designs: Mapping[str, Design], points: np.ndarray, names: list[str],
-         settings: SweepSettings, fmus: Mapping[str, Any] | None, serial: bool, scheduler: str | None, client: Any,
-         workers: int | None, batch_size: int | None, limit: int | None, progress: bool | None, figure: bool,
-         color: str, on_batch: Callable[[int, int], None] | None, t_start: float) -> SweepReport:
-    """The part of :func:`run_sweep` that runs while the output folder is locked."""
+@dataclass
+class _Run:
+    """What the executors need: the pending ids, points, jobs, FMU bytes, and how to store a batch."""
+
+    report: SweepReport
+    pending: list[int]
+    n: int
+    names: list[str]
+    points: np.ndarray
+    jobs: dict[str, Job]
+    fmu_data: dict[str, bytes]
+    record: Callable[[list[dict[str, Any]]], None]
+    ex: Execution
+    t_start: float
+    progress: Progress
+
+    def point(self, pid: int) -> np.ndarray:
+        return self.points[pid % self.n]
+
+    def job_of(self, pid: int) -> Job:
+        return self.jobs[self.names[pid // self.n]]
+
+
+def _prepare(store: Store, spec: SweepSpec, designs: Mapping[str, Design], points: np.ndarray, names: list[str],
+             settings: SweepSettings, fmus: Mapping[str, Any] | None, ex: Execution,
+             on_batch: Callable[[int, int], None] | None, t_start: float) -> _Run:
     n = spec.size
     n_points = n * len(names)
     _check_journal(store, points, names)
     skipped = len(store.rows)
     pending = [i for i in range(n_points) if i not in store.rows]
-    if limit is not None:
-        pending = pending[:limit]
-
+    if ex.limit is not None:
+        pending = pending[:ex.limit]
     fmu_data: dict[str, bytes] = {}
     if settings.engine == "fmu" and pending:
         if fmus is None:
@@ -275,50 +388,55 @@ def _run(store: Store, spec: SweepSpec, designs: Mapping[str, Design], points: n
             fmus = build_all(store.out / "fmu", designs, params=next(iter(designs.values())).params)
         fmu_data = _fmu_bytes(fmus, names)
     keys = {k: fmu_key(v) for k, v in fmu_data.items()}
-    jobs = {name: Job(name, designs[name], settings, keys.get("plant"), keys.get(name)) for name in names}
-
-    executor = ("serial" if serial else "dask") if pending else "nothing to do"
+    token = uuid.uuid4().hex
+    jobs = {name: Job(name, designs[name], settings, keys.get("plant"), keys.get(name), token) for name in names}
+    executor = ("serial" if ex.serial else "dask") if pending else "nothing to do"
     report = SweepReport(store.out, n_points, skipped, 0, n_points - skipped, executor, 0, 0, 0, 0.0, 0.0,
-                         dropped=store.dropped)
-    bar = _progress(progress, n_points, skipped, executor)
-    done = skipped
+                         dropped=store.dropped, code=code_fingerprint())
+    progress = Progress.choose(ex.progress if pending else False, n_points, skipped, f"sweep ({executor})")
 
     def record(rows: list[dict[str, Any]]) -> None:
-        nonlocal done
         rows = [r for r in rows if int(r["point_id"]) not in store.rows]  # a batch offered twice is stored once
         if not rows:
             return
         store.append(rows)
-        done += len(rows)
         report.computed += len(rows)
-        if bar is not None:
-            bar.update(len(rows))
+        progress.update(len(rows))
         if on_batch is not None:
-            on_batch(done, n_points)
+            on_batch(len(store.rows), n_points)
 
+    return _Run(report, pending, n, names, points, jobs, fmu_data, record, ex, t_start, progress)
+
+
+def _execute(run: _Run, store: Store, spec: SweepSpec, designs: Mapping[str, Design], settings: SweepSettings,
+             figure: bool, color: str) -> SweepReport:
+    report = run.report
     interrupted = False
+    lost: SchedulerLost | None = None
     try:
-        if pending:
-            if serial:
-                _run_serial(report, pending, n, names, points, jobs, fmu_data, batch_size, record, t_start)
+        if run.pending:
+            if run.ex.serial:
+                _run_serial(run)
             else:
-                _run_dask(report, pending, n, names, points, jobs, fmu_data, batch_size, record, t_start,
-                          scheduler=scheduler, client=client, workers=workers)
+                _run_dask(run)
     except KeyboardInterrupt:
         interrupted = True
+    except SchedulerLost as exc:
+        lost = exc
     finally:
-        if bar is not None:
-            bar.close()
+        run.progress.close()
         report.rows = store.sorted_rows()
-        report.remaining = n_points - len(report.rows)
+        report.remaining = report.n_points - len(report.rows)
         report.files = {"settings": store.settings_path, "journal": store.journal_path, **store.write_tables()}
         if figure and report.rows:
             from .figures import heatmap
 
             report.files["figure"] = heatmap(report.table(), designs, store.out / FIGURE_FILE, spec=spec,
-                                             settings=settings, color=color, n_points=n_points)
+                                             settings=settings, color=color, n_points=report.n_points)
     if interrupted:
         raise SweepInterrupted(report) from None
+    if lost is not None:
+        raise SchedulerLost(lost.where, report) from None
     return report
 
 
@@ -346,239 +464,237 @@ def _batches(pending: Sequence[int], n: int, size: int) -> list[tuple[int, list[
     return out
 
 
-def _progress(progress: bool | None, total: int, initial: int, executor: str) -> Any:
-    if progress is None:
-        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    if not progress:
-        return None
-    from tqdm import tqdm
 
-    return tqdm(total=total, initial=initial, unit="point", desc=f"sweep ({executor})", file=sys.stderr,
-                smoothing=0.1, mininterval=0.5)
+def _failed_rows(run: _Run, ids: Sequence[int], exc: BaseException, attempts: int) -> tuple[list[dict], list[int]]:
+    """After a task failed ``attempts`` times: the fmu_error rows to store and the ids to run again. A
+    :class:`PointError` naming one point of the batch costs that point only (FMU and reference engines);
+    otherwise (a worker killed again and again, the batch engine) the whole batch is stored as failed."""
+    job = run.job_of(ids[0])
+    text = str(exc) if isinstance(exc, PointError) else describe(exc)
+    note = f"{text} (failed {attempts} time(s))"
+    if isinstance(exc, PointError) and exc.point in ids and job.settings.engine != "batch":
+        p = int(exc.point)
+        return [error_row(job, p, run.point(p), note)], [i for i in ids if i != p]
+    return [error_row(job, i, run.point(i), note) for i in ids], []
 
 
-def _run_serial(report: SweepReport, pending: Sequence[int], n: int, names: Sequence[str], points: np.ndarray,
-                jobs: Mapping[str, Job], fmu_data: Mapping[str, bytes], batch_size: int | None,
-                record: Callable[[list[dict[str, Any]]], None], t_start: float) -> None:
-    size = batch_size or auto_batch_size(len(pending), 1)
-    batches = _batches(pending, n, size)
-    report.batch_size, report.batches, report.workers = size, len(batches), 1
+def _run_serial(run: _Run) -> None:
+    ex, report = run.ex, run.report
+    engine = next(iter(run.jobs.values())).settings.engine
+    size = ex.batch_size or auto_batch_size(len(run.pending), 1, engine)
+    queue = _batches(run.pending, run.n, size)
+    report.batch_size, report.batches = size, len(queue)
+    t0 = time.perf_counter()
+    report.setup_time = t0 - run.t_start
     try:
-        prepare([jobs[names[c]] for c in sorted({c for c, _ in batches})], fmu_data)
-        t0 = time.perf_counter()
-        report.setup_time = t0 - t_start
-        try:
-            for c, ids in batches:
-                name = names[c]
-                local = np.asarray(ids) - c * n
-                record(run_batch(jobs[name], ids, points[local], fmu_data.get("plant"), fmu_data.get(name)))
-        finally:
-            report.compute_time = time.perf_counter() - t0
+        while queue:
+            c, ids = queue.pop(0)
+            name = run.names[c]
+            local = np.asarray(ids) - c * run.n
+            error: BaseException | None = None
+            for _ in range(ex.retries + 1):
+                try:
+                    rows = run_batch(run.jobs[name], ids, run.points[local], run.fmu_data.get("plant"),
+                                     run.fmu_data.get(name))
+                    break
+                except PointError as exc:
+                    error = exc
+            else:
+                rows, rest = _failed_rows(run, ids, error, ex.retries + 1)
+                report.failed += len(rows)
+                ex.say(f"point(s) {', '.join(str(r['point_id']) for r in rows[:5])} stored as fmu_error: {rows[0]['message']}")
+                if rest:
+                    queue.insert(0, (c, rest))
+            run.record(rows)
+            report.workers = 1
     finally:
-        clear_cache()
+        report.compute_time = time.perf_counter() - t0
+        clear_cache(next(iter(run.jobs.values())).sweep)
 
 
-def default_workers() -> int:
-    """Default size of the local cluster: the CPUs this process may run on (``os.sched_getaffinity``, which
-    honours taskset / cgroup cpusets), else ``os.cpu_count()``."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # not Linux
-        return os.cpu_count() or 1
-
-
-def local_cluster(workers: int | None = None) -> Any:
-    """A ``dask.distributed.LocalCluster`` for sweeps: ``workers`` processes (default :func:`default_workers`),
-    one thread each, the scheduler's HTTP server (dashboard) on a random local port (distributed runs it even
-    when asked for none, on :8787 by default), the workers' statistical profiler off (it samples the computing thread
-    every 10 ms and costs ~10 % of a point's time on a 2-core machine), and the worker processes ignoring
-    SIGINT: a Ctrl-C is the main process's to handle.
-
-    The workers ignore SIGINT from their first instruction on: this process ignores it while it spawns them
-    (the cluster starts in a helper thread meanwhile; an ignored signal is inherited across exec), and the
-    preload :mod:`ipoc_cosim.sweep.worker_setup` keeps it so. A Ctrl-C in that window (until the worker
-    processes exist, typically well under a second) is lost; one while the workers start up is raised here
-    once the cluster is up, and the cluster closed."""
-    import dask
-    from distributed import LocalCluster
-
-    if workers is not None:
-        _positive_int(workers, "--workers")
-    n = workers or default_workers()
-    made: dict[str, Any] = {}
-
-    def start() -> None:
-        try:
-            made["cluster"] = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                           dashboard_address="127.0.0.1:0", preload=[WORKER_SETUP])
-        except BaseException as exc:  # noqa: BLE001 — handed to the caller below
-            made["error"] = exc
-
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
-        thread = threading.Thread(target=start, name="ipoc-cosim local cluster start", daemon=True)
-        try:
-            with _sigint_ignored_while_spawning(n, thread):
-                thread.start()
-            while thread.is_alive():
-                thread.join(0.05)
-        except KeyboardInterrupt:
-            thread.join()
-            if "cluster" in made:
-                with _quiet_distributed(True):
-                    made["cluster"].close()
-            raise
-    if "error" in made:
-        raise made["error"]
-    return made["cluster"]
-
-
-#: Longest wait (s) for the local cluster's worker processes to be spawned while SIGINT is ignored.
-SPAWN_WAIT = 30.0
-
-
-def _child_pids() -> set[int]:
-    """Process ids of this process's live multiprocessing children."""
-    import multiprocessing
-
-    for _ in range(10):
-        try:
-            return {p.pid for p in multiprocessing.active_children() if p.pid is not None}
-        except RuntimeError:  # the set of children changed while being read (another thread spawning)
-            time.sleep(0.001)
-    return set()
-
-
-@contextlib.contextmanager
-def _sigint_ignored_while_spawning(n: int, starter: threading.Thread) -> Iterator[None]:
-    """Run the block (which starts ``starter``, the thread that spawns ``n`` processes) with SIGINT ignored,
-    and keep it ignored after the block until ``n`` new child processes exist, ``starter`` has ended, or
-    :data:`SPAWN_WAIT` s have passed; then restore the handler. A plain block outside the main thread or
-    when SIGINT has no Python handler."""
-    old = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or not callable(old):
-        yield
-        return
-    before = _child_pids()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-        deadline = time.monotonic() + SPAWN_WAIT
-        while starter.is_alive() and len(_child_pids() - before) < n and time.monotonic() < deadline:
-            time.sleep(0.005)
-    finally:
-        signal.signal(signal.SIGINT, old)
-
-
-def _quiet_logging() -> None:
-    """Set every ``distributed`` logger of this process to ERROR (run on the workers after a Ctrl-C)."""
-    _set_distributed_levels(logging.ERROR)
-
-
-def _set_distributed_levels(level: "int | Mapping[str, int]") -> dict[str, int]:
-    """Set the level of the ``distributed`` loggers (one level, or name → level); returns the old ones."""
-    names = ["distributed", *(n for n in list(logging.root.manager.loggerDict) if n.startswith("distributed."))]
-    old = {n: logging.getLogger(n).level for n in names}
-    for n in names:
-        new = level.get(n, old[n]) if isinstance(level, Mapping) else level
-        logging.getLogger(n).setLevel(new)
-    return old
-
-
-@contextlib.contextmanager
-def _quiet_distributed(active: bool) -> Iterator[None]:
-    """While active, the ``distributed`` loggers of this process are at ERROR; restored afterwards."""
-    old = _set_distributed_levels(logging.ERROR) if active else None
-    try:
-        yield
-    finally:
-        if old is not None:
-            _set_distributed_levels(old)
-
-
-def _run_dask(report: SweepReport, pending: Sequence[int], n: int, names: Sequence[str], points: np.ndarray,
-              jobs: Mapping[str, Job], fmu_data: Mapping[str, bytes], batch_size: int | None,
-              record: Callable[[list[dict[str, Any]]], None], t_start: float, *, scheduler: str | None,
-              client: Any, workers: int | None) -> None:
+def _run_dask(run: _Run) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError:
         raise RuntimeError("Dask is not installed (pip install 'dask[distributed]'); use --serial") from None
+    import cloudpickle
+
+    from . import probe
+
+    cloudpickle.register_pickle_by_value(probe)
+    ex, report = run.ex, run.report
     own_cluster = own_client = None
-    futures: list[Any] = []
-    interrupted = False
+    client = ex.client
+    where = "of the client"
+    futures: dict[Any, tuple[int, list[int], int]] = {}  # future -> (controller, ids, refusals so far)
+    ran: set[str] = set()
+    interrupted = lost = False
+    token = next(iter(run.jobs.values())).sweep
     try:
         if client is None:
-            if scheduler is not None:
-                client = own_client = Client(scheduler, timeout="30s")
+            target = scheduler_target(ex.scheduler) if ex.workers is None else None
+            if target is not None:
+                where = describe_target(target)
+                client = own_client = connect(target, wait_workers=ex.wait_workers, timeout=ex.timeout, notify=ex.say)
             else:
-                own_cluster = local_cluster(workers)
+                own_cluster = local_cluster(ex.workers)
                 client = own_client = Client(own_cluster)
-        addresses = list(client.nthreads())  # every worker's address
-        n_workers = len(addresses) or (workers or 1)
-        size = batch_size or auto_batch_size(len(pending), n_workers)
-        batches = _batches(pending, n, size)
-        report.batch_size, report.batches, report.workers = size, len(batches), n_workers
-        scattered = client.scatter(dict(fmu_data), broadcast=True) if fmu_data else {}
-        used = [jobs[names[c]] for c in sorted({c for c, _ in batches})]
-        # each worker loads the FMUs (builds its Masters) once, before the first batch
-        for fut in as_completed([client.submit(prepare, used, scattered, workers=[w], allow_other_workers=False,
-                                               pure=False) for w in addresses]):
-            fut.result()
+                where = str(own_cluster.scheduler_address)
+        else:
+            where = _address(client)
+            if ex.wait_workers:
+                client.wait_for_workers(ex.wait_workers, timeout=ex.timeout)
+        line = dashboard_line(client)
+        if line:
+            ex.say(line)
+        expected, version = report.code, package_version()
+        checks = check_workers(client, expected, version)
+        good = {a for a, why in checks.items() if why is None}
+        for addr, why in checks.items():
+            if why is not None:
+                report.refused[addr] = why
+                ex.say(f"worker {addr} refused: {why}")
+        if not good:
+            first = next(iter(report.refused.items()), None)
+            raise RuntimeError(f"no Dask worker at {where} can run this sweep" +
+                               (f": worker {first[0]} {first[1]}" if first else " (no workers)"))
+        engine = next(iter(run.jobs.values())).settings.engine
+        size = ex.batch_size or auto_batch_size(len(run.pending), len(good), engine)
+        batches = _batches(run.pending, run.n, size)
+        report.batch_size, report.batches = size, len(batches)
+        # content-addressed upload: a name is the SHA-256 of the bytes, so two sweeps never share a name
+        # for different FMUs (and share the upload when the bytes are the same)
+        uploads = {f"{FMU_KEY_PREFIX}{fmu_key(b)}": b for b in run.fmu_data.values()}
+        scattered = client.scatter(uploads, broadcast=True, hash=False) if uploads else {}
+        fmu_future = {k: scattered[f"{FMU_KEY_PREFIX}{fmu_key(b)}"] for k, b in run.fmu_data.items()}
         t0 = time.perf_counter()
-        report.setup_time = t0 - t_start
+        report.setup_time = t0 - run.t_start
+        ac = as_completed()
+
+        def submit(c: int, ids: list[int], refusals: int = 0) -> None:
+            name = run.names[c]
+            local = np.asarray(ids) - c * run.n
+            payload = pickle.dumps((run.jobs[name], ids, run.points[local]))
+            restrict = sorted(good) if report.refused and good else None
+            fut = client.submit(probe.run_task, expected, version, payload, fmu_future.get("plant"),
+                                fmu_future.get(name), pure=False, retries=ex.retries, workers=restrict,
+                                allow_other_workers=restrict is not None)
+            futures[fut] = (c, ids, refusals)
+            ac.add(fut)
+
         for c, ids in batches:
-            name = names[c]
-            local = np.asarray(ids) - c * n
-            futures.append(client.submit(run_batch, jobs[name], ids, points[local], scattered.get("plant"),
-                                         scattered.get(name), pure=False))
-        stored: set[Any] = set()
+            submit(c, ids)
         try:
             try:
-                for fut in as_completed(futures):
-                    record(fut.result())
-                    stored.add(fut.key)
+                for fut in ac:
+                    c, ids, refusals = futures.pop(fut)
+                    _collect(run, fut, c, ids, refusals, client, good, ran, submit)
             except KeyboardInterrupt:
                 interrupted = True
-                with _quiet_distributed(True):
-                    _store_finished(futures, stored, record)
+                with quiet_distributed(True):
+                    _store_finished(run, futures, ran)
                 raise
         finally:
             report.compute_time = time.perf_counter() - t0
+            report.workers = len(ran)
+    except SchedulerLost:
+        lost = True
+        raise
     except KeyboardInterrupt:
         interrupted = True
         raise
     finally:
-        # after a Ctrl-C: no warnings about lost or cancelled work while the cluster shuts down
-        with _quiet_distributed(interrupted):
-            _shutdown(client, futures, own_client, own_cluster, interrupted)
+        # after a Ctrl-C or a lost scheduler: no warnings about lost or cancelled work while shutting down
+        with quiet_distributed(interrupted or lost, logging.CRITICAL if lost else logging.ERROR):
+            _shutdown(client, list(futures), own_client, own_cluster, interrupted, lost, token)
 
 
-def _store_finished(futures: Sequence[Any], stored: set[Any], record: Callable[[list[dict[str, Any]]], None],
+def _address(client: Any) -> str:
+    try:
+        return str(client.scheduler.address)
+    except Exception:  # noqa: BLE001
+        return "(address unknown)"
+
+
+def _is_lost(client: Any, fut: Any) -> bool:
+    if getattr(client, "status", "running") != "running":
+        return True
+    try:
+        exc = fut.exception(timeout=0)
+    except Exception as e:  # noqa: BLE001 — CancelledError carries the reason
+        exc = e
+    return "scheduler-connection-lost" in repr(exc) or "lost the connection" in str(exc)
+
+
+def _collect(run: _Run, fut: Any, c: int, ids: list[int], refusals: int, client: Any, good: set[str],
+             ran: set[str], submit: Callable[..., None]) -> None:
+    """Handle one finished task: store its rows, or a refused worker's hand-back, or a failure."""
+    ex, report = run.ex, run.report
+    if fut.status == "finished":
+        kind, addr, payload = fut.result()
+        if kind == "rows":
+            run.record(payload)
+            ran.add(addr)
+            good.add(addr)
+            return
+        if addr not in report.refused:  # a worker that joined after the start and runs other code
+            report.refused[addr] = payload
+            ex.say(f"worker {addr} refused: {payload}")
+        good.discard(addr)
+        if refusals + 1 > 2 * len(report.refused) + len(good) + 3:
+            raise RuntimeError(f"no Dask worker can run this sweep: worker {addr} {payload}")
+        submit(c, ids, refusals + 1)
+        return
+    if fut.status == "error":
+        if _is_lost(client, fut):
+            raise SchedulerLost(_address(client), report)
+        rows, rest = _failed_rows(run, ids, fut.exception(), ex.retries + 1)
+        report.failed += len(rows)
+        ex.say(f"point(s) {', '.join(str(r['point_id']) for r in rows[:5])}"
+               f"{' ...' if len(rows) > 5 else ''} stored as fmu_error: {rows[0]['message']}")
+        run.record(rows)
+        if rest:
+            submit(c, rest)
+        return
+    # cancelled or lost: the scheduler went away, or someone cancelled our work
+    if _is_lost(client, fut):
+        raise SchedulerLost(_address(client), report)
+    submit(c, ids, refusals)
+
+
+def _store_finished(run: _Run, futures: Mapping[Any, tuple[int, list[int], int]], ran: set[str],
                     timeout: float = 10.0) -> None:
     """After a Ctrl-C: store the batches that had finished but were not stored yet (best effort)."""
-    for fut in futures:
-        if fut.key in stored or fut.status != "finished":
+    for fut in list(futures):
+        if fut.status != "finished":
             continue
         try:
-            rows = fut.result(timeout=timeout)
+            kind, addr, rows = fut.result(timeout=timeout)
         except Exception:  # noqa: BLE001 — the cluster may be going away; what is stored stays
             return
-        record(rows)
-        stored.add(fut.key)
+        if kind == "rows":
+            run.record(rows)
+            ran.add(addr)
 
 
-def _shutdown(client: Any, futures: Sequence[Any], own_client: Any, own_cluster: Any, interrupted: bool) -> None:
-    """Cancel what is left, close the workers' cached Masters, close what this run opened."""
-    if client is not None:
-        for fut in futures:
-            fut.cancel()
+def _shutdown(client: Any, futures: Sequence[Any], own_client: Any, own_cluster: Any, interrupted: bool,
+              lost: bool, token: str) -> None:
+    """Cancel what is left, close this sweep's cached Masters on the workers, close what this run opened."""
+    if client is not None and not lost:
+        try:
+            client.cancel(list(futures))
+        except Exception:  # noqa: BLE001
+            pass
         try:
             if interrupted and own_cluster is not None:
-                client.run(_quiet_logging)
-            client.run(clear_cache)
+                client.run(quiet_logging, on_error="ignore")
+            client.run(clear_cache, token, on_error="ignore")
         except Exception:  # noqa: BLE001 — best effort: the cluster may already be gone
             pass
     if own_client is not None:
-        own_client.close()
+        try:
+            own_client.close(timeout=5 if lost else None)
+        except Exception:  # noqa: BLE001
+            pass
     if own_cluster is not None:
         own_cluster.close()

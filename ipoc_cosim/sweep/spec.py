@@ -40,7 +40,9 @@ import numpy as np
 AXES: tuple[str, ...] = ("phi0", "dphi0", "x_d0", "dx_d0", "m0", "m1", "l")
 UNITS: dict[str, str] = {"phi0": "rad", "dphi0": "rad/s", "x_d0": "m", "dx_d0": "m/s", "m0": "kg", "m1": "kg",
                          "l": "m"}
-ENGINES: tuple[str, ...] = ("fmu", "reference")
+ENGINES: tuple[str, ...] = ("fmu", "reference", "batch")
+#: Outcome of a point (see :mod:`ipoc_cosim.sweep.evaluate`).
+STATUSES: tuple[str, ...] = ("ok", "diverged", "fmu_error")
 ALGORITHMS: tuple[str, ...] = ("gauss-seidel", "jacobi")
 #: Largest number of points a sweep may have (all controllers together).
 MAX_POINTS = 1_000_000
@@ -247,8 +249,9 @@ class SweepSpec:
 class SweepSettings:
     """How each point is simulated and judged.
 
-    engine: "fmu" (co-simulation of the plant and controller FMUs) or "reference" (the sampled-data
-    reference ODE, :func:`ipoc_cosim.reference.sampled`, same semantics); stop (s) > 0; step (s) > 0
+    engine: "fmu" (co-simulation of the plant and controller FMUs), "reference" (the sampled-data
+    reference ODE, :func:`ipoc_cosim.reference.sampled`, same semantics, point by point) or "batch" (the
+    same loop vectorised over all points of a chunk, :mod:`ipoc_cosim.sweep.batch`); stop (s) > 0; step (s) > 0
     dividing stop; algorithm "gauss-seidel" or "jacobi" (the reference uses the matching semantics);
     tol: a point is stabilised when it ran without diverging and max_i |x_i(stop)| <= tol (max-norm of
     the final state in SI units, > 0); track_limit (m, > 0): peak |x_d| above it is flagged; band: the

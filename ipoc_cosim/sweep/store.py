@@ -6,8 +6,10 @@
 * ``sweep_journal.csv`` — the store of finished points. One line per point: the CSV row followed by
   ``,<crc32 of the row's text as 8 hex digits>``; the first line is the header, also checksummed. A batch
   is appended with a single ``write`` on an ``O_APPEND`` descriptor followed by ``fsync``; lines whose
-  checksum fails (a write torn by a crash) are dropped on load and the journal is rewritten atomically
+  checksum fails (a write torn by a crash) or whose values are not allowed (an unknown status) are dropped on load and the journal is rewritten atomically
   without them before anything new is appended, so their points are simply computed again.
+  Every row holds ``code``, the code fingerprint of the process that computed it
+  (:mod:`ipoc_cosim.sweep.fingerprint`).
 * ``sweep_results.csv`` — the table of every finished point sorted by ``point_id``, plain CSV with a
   header (written atomically at the end of every run, also an interrupted one); ``sweep_results.parquet``
   the same when pyarrow is importable, with the content of ``sweep_settings.json`` as JSON in its schema
@@ -33,9 +35,9 @@ from typing import Any, Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from ..atomic import atomic_write, atomic_write_text
-from .spec import AXES
+from .spec import AXES, STATUSES
 
-FORMAT = "ipoc-cosim-sweep/1"
+FORMAT = "ipoc-cosim-sweep/2"
 SETTINGS_FILE = "sweep_settings.json"
 JOURNAL_FILE = "sweep_journal.csv"
 RESULTS_CSV = "sweep_results.csv"
@@ -45,7 +47,7 @@ LOCK_FILE = ".sweep.lock"
 #: Schema metadata key of the Parquet table that holds the sweep settings (JSON, as sweep_settings.json).
 PARQUET_SETTINGS_KEY = b"ipoc_cosim.sweep_settings"
 #: Files that belong to a sweep (removed by ``fresh``).
-SWEEP_FILES: tuple[str, ...] = (SETTINGS_FILE, JOURNAL_FILE, RESULTS_CSV, RESULTS_PARQUET, FIGURE_FILE)
+SWEEP_FILES: tuple[str, ...] = (SETTINGS_FILE, JOURNAL_FILE, RESULTS_CSV, RESULTS_PARQUET, FIGURE_FILE, "sweep_roa.json")
 
 #: (name, type) of every result column, in table order; types: int, str, float, bool.
 COLUMNS: tuple[tuple[str, str], ...] = (
@@ -54,7 +56,7 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("status", "str"), ("stabilised", "bool"), ("final_norm", "float"),
     ("peak_xd", "float"), ("exceeds_track", "bool"), ("peak_u", "float"), ("peak_phi", "float"),
     ("peak_dphi", "float"), ("settle_xd", "float"), ("settle_phi", "float"), ("left_box", "bool"),
-    ("t_diverged", "float"), ("V0", "float"), ("message", "str"),
+    ("t_diverged", "float"), ("V0", "float"), ("message", "str"), ("code", "str"),
 )
 COLUMN_NAMES: tuple[str, ...] = tuple(n for n, _ in COLUMNS)
 _TYPES = dict(COLUMNS)
@@ -183,6 +185,12 @@ def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
         return out
     same = old == new or (isinstance(old, float) and isinstance(new, float) and math.isnan(old) and math.isnan(new))
     return [] if same else [prefix or "settings"]
+
+
+def _valid(row: Mapping[str, Any]) -> bool:
+    """A parsed row whose string columns hold allowed values (a line with a valid checksum can still have
+    been written by other code): a known status, a point id >= 0, a controller name."""
+    return row["status"] in STATUSES and row["point_id"] >= 0 and bool(row["controller"])
 
 
 # ---- the store --------------------------------------------------------------------------------------
@@ -337,9 +345,10 @@ class Store:
             if zlib.crc32(body.encode("utf-8")) != int(crc, 16):
                 return None
             fields = next(csv.reader([body]))
-            return parse_row(fields)
+            row = parse_row(fields)
         except (ValueError, StopIteration, csv.Error):
             return None
+        return row if _valid(row) else None
 
     def append(self, rows: Sequence[Mapping[str, Any]]) -> None:
         """Append a finished batch to the journal (one write + fsync) and remember its rows. A Ctrl-C

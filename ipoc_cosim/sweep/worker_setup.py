@@ -1,4 +1,4 @@
-"""Dask worker preload of the sweep's local cluster (:func:`ipoc_cosim.sweep.runner.local_cluster`): the
+"""Dask worker preload of the sweep's local cluster (:func:`ipoc_cosim.sweep.cluster.local_cluster`): the
 worker processes ignore SIGINT.
 
 A Ctrl-C in a terminal sends SIGINT to the whole foreground process group, which includes the local

@@ -1,0 +1,264 @@
+"""Dask clusters for sweeps: start-up, connection, worker checks, shutdown.
+
+* :func:`local_cluster`: the default LocalCluster (one thread per worker process, SIGINT ignored, profiler
+  off, dashboard on a random local port).
+* :func:`scheduler_target`: what ``--scheduler`` means: ``tcp://host:port`` (any scheme), ``host:port``
+  (tcp), or a scheduler file (JSON written by ``dask scheduler --scheduler-file``); without it, dask's
+  config ``scheduler-address`` (also set by the environment variable ``DASK_SCHEDULER_ADDRESS``).
+* :func:`connect`: a Client to an existing scheduler, then waiting for ``wait_workers`` workers (default 1)
+  at most ``timeout`` s, with one line when it has to wait.
+* :func:`check_workers`: the code check (:mod:`.probe`) on every worker; :func:`dashboard_line`.
+* :func:`quiet_distributed`: the ``distributed`` loggers of this process at ERROR (or CRITICAL) meanwhile.
+"""
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import logging
+import os
+import re
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping
+
+#: The Dask preload (module name) that makes the local cluster's worker processes ignore SIGINT.
+WORKER_SETUP = "ipoc_cosim.sweep.worker_setup"
+#: Default longest wait (s) for the workers of an existing scheduler (the connection: dask's
+#: ``distributed.comm.timeouts.connect``, 30 s by default, unless ``timeout`` is given).
+DEFAULT_TIMEOUT = 300.0
+_HOST_PORT = re.compile(r"^[A-Za-z0-9_.\-]+:\d{1,5}$|^\[[0-9A-Fa-f:]+\]:\d{1,5}$")
+_SCHEMES = ("tcp", "tls", "ws", "wss", "inproc", "ucx")
+
+
+def _positive_int(value: Any, flag: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{flag} must be an integer >= 1, got {value!r}")
+    return value
+
+
+def default_workers() -> int:
+    """Default size of the local cluster: the CPUs this process may run on (``os.sched_getaffinity``, which
+    honours taskset / cgroup cpusets), else ``os.cpu_count()``."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
+
+
+def local_cluster(workers: int | None = None) -> Any:
+    """A ``dask.distributed.LocalCluster`` for sweeps: ``workers`` processes (default :func:`default_workers`),
+    one thread each, the scheduler's HTTP server (dashboard) on a random local port (distributed runs it even
+    when asked for none, on :8787 by default), the workers' statistical profiler off (it samples the computing thread
+    every 10 ms and costs ~10 % of a point's time on a 2-core machine), and the worker processes ignoring
+    SIGINT: a Ctrl-C is the main process's to handle.
+
+    The workers ignore SIGINT from their first instruction on: this process ignores it while it spawns them
+    (the cluster starts in a helper thread meanwhile; an ignored signal is inherited across exec), and the
+    preload :mod:`ipoc_cosim.sweep.worker_setup` keeps it so. A Ctrl-C in that window (until the worker
+    processes exist, typically well under a second) is lost; one while the workers start up is raised here
+    once the cluster is up, and the cluster closed."""
+    import dask
+    from distributed import LocalCluster
+
+    if workers is not None:
+        _positive_int(workers, "--workers")
+    n = workers or default_workers()
+    made: dict[str, Any] = {}
+
+    def start() -> None:
+        try:
+            made["cluster"] = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           dashboard_address="127.0.0.1:0", preload=[WORKER_SETUP])
+        except BaseException as exc:  # noqa: BLE001 — handed to the caller below
+            made["error"] = exc
+
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        thread = threading.Thread(target=start, name="ipoc-cosim local cluster start", daemon=True)
+        try:
+            with _sigint_ignored_while_spawning(n, thread):
+                thread.start()
+            while thread.is_alive():
+                thread.join(0.05)
+        except KeyboardInterrupt:
+            thread.join()
+            if "cluster" in made:
+                with quiet_distributed(True):
+                    made["cluster"].close()
+            raise
+    if "error" in made:
+        raise made["error"]
+    return made["cluster"]
+
+
+#: Longest wait (s) for the local cluster's worker processes to be spawned while SIGINT is ignored.
+SPAWN_WAIT = 30.0
+
+
+def _child_pids() -> set[int]:
+    """Process ids of this process's live multiprocessing children."""
+    import multiprocessing
+
+    for _ in range(10):
+        try:
+            return {p.pid for p in multiprocessing.active_children() if p.pid is not None}
+        except RuntimeError:  # the set of children changed while being read (another thread spawning)
+            time.sleep(0.001)
+    return set()
+
+
+@contextlib.contextmanager
+def _sigint_ignored_while_spawning(n: int, starter: threading.Thread) -> Iterator[None]:
+    """Run the block (which starts ``starter``, the thread that spawns ``n`` processes) with SIGINT ignored,
+    and keep it ignored after the block until ``n`` new child processes exist, ``starter`` has ended, or
+    :data:`SPAWN_WAIT` s have passed; then restore the handler. A plain block outside the main thread or
+    when SIGINT has no Python handler."""
+    old = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(old):
+        yield
+        return
+    before = _child_pids()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+        deadline = time.monotonic() + SPAWN_WAIT
+        while starter.is_alive() and len(_child_pids() - before) < n and time.monotonic() < deadline:
+            time.sleep(0.005)
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def quiet_logging() -> None:
+    """Set every ``distributed`` logger of this process to ERROR (run on the workers after a Ctrl-C)."""
+    _set_distributed_levels(logging.ERROR)
+
+
+def _set_distributed_levels(level: "int | Mapping[str, int]") -> dict[str, int]:
+    """Set the level of the ``distributed`` loggers (one level, or name → level); returns the old ones."""
+    names = ["distributed", *(n for n in list(logging.root.manager.loggerDict) if n.startswith("distributed."))]
+    old = {n: logging.getLogger(n).level for n in names}
+    for n in names:
+        new = level.get(n, old[n]) if isinstance(level, Mapping) else level
+        logging.getLogger(n).setLevel(new)
+    return old
+
+
+@contextlib.contextmanager
+def quiet_distributed(active: bool, level: int = logging.ERROR) -> Iterator[None]:
+    """While active, the ``distributed`` loggers of this process are at ``level``; restored afterwards."""
+    old = _set_distributed_levels(level) if active else None
+    try:
+        yield
+    finally:
+        if old is not None:
+            _set_distributed_levels(old)
+
+
+
+
+# ---- existing schedulers ----------------------------------------------------------------------------
+def scheduler_target(text: "str | os.PathLike[str] | None") -> dict[str, str] | None:
+    """``{"address": ...}`` or ``{"scheduler_file": ...}`` for ``--scheduler`` (see the module docstring);
+    None when neither it nor dask's config names a scheduler (then a local cluster is used)."""
+    if text is None:
+        import dask
+
+        configured = dask.config.get("scheduler-address", None) or os.environ.get("DASK_SCHEDULER_ADDRESS")
+        if not configured:
+            return None
+        text = str(configured)
+    text = os.fspath(text)
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"--scheduler: expected tcp://host:port, host:port or a scheduler file, got {text!r}")
+    text = text.strip()
+    if "://" in text:
+        scheme = text.split("://", 1)[0]
+        if scheme not in _SCHEMES or not text.split("://", 1)[1]:
+            raise ValueError(f"--scheduler: unknown address {text!r}; expected {', '.join(s + '://' for s in _SCHEMES)}"
+                             f"host:port, host:port or a scheduler file")
+        return {"address": text}
+    path = Path(text)
+    if path.is_file():
+        return {"scheduler_file": str(path)}
+    if _HOST_PORT.match(text):
+        return {"address": f"tcp://{text}"}
+    if path.suffix == ".json" or os.sep in text:
+        raise ValueError(f"--scheduler: scheduler file not found: {path}")
+    raise ValueError(f"--scheduler: expected tcp://host:port, host:port or a scheduler file, got {text!r}")
+
+
+def describe_target(target: Mapping[str, str]) -> str:
+    return target.get("address") or f"the scheduler in {target['scheduler_file']}"
+
+
+def connect(target: Mapping[str, str], *, wait_workers: int | None = None, timeout: float | None = None,
+            notify: Callable[[str], None] = lambda line: None) -> Any:
+    """A ``distributed.Client`` to an existing scheduler with at least ``wait_workers`` (default 1)
+    workers, waiting at most ``timeout`` s for the connection (default: dask's connect timeout) and for
+    the workers (default :data:`DEFAULT_TIMEOUT`). Raises RuntimeError (one line) when either does not
+    happen in time."""
+    import dask
+    from dask.utils import parse_timedelta
+    from distributed import Client
+
+    connect_s = float(timeout) if timeout is not None else float(
+        parse_timedelta(dask.config.get("distributed.comm.timeouts.connect", "30s"), default="s"))
+    timeout = DEFAULT_TIMEOUT if timeout is None else float(timeout)
+    where = describe_target(target)
+    try:
+        with quiet_distributed(True, logging.CRITICAL):
+            if "scheduler_file" in target:
+                client = Client(scheduler_file=target["scheduler_file"], timeout=connect_s)
+            else:
+                client = Client(target["address"], timeout=connect_s)
+    except (OSError, TimeoutError) as exc:
+        raise RuntimeError(f"cannot connect to the Dask scheduler {where} within {connect_s:g} s "
+                           f"({type(exc).__name__})") from None
+    except ValueError as exc:  # an unreadable scheduler file, a malformed address
+        raise ValueError(f"--scheduler: {exc}") from None
+    want = wait_workers or 1
+    have = len(client.nthreads())
+    if have < want:
+        notify(f"waiting for {want} worker(s) at {where} ({have} connected, at most {timeout:g} s)")
+        try:
+            client.wait_for_workers(want, timeout=timeout)
+        except (TimeoutError, OSError):
+            n = len(client.nthreads())
+            client.close()
+            raise RuntimeError(f"only {n} of {want} worker(s) joined {where} within {timeout:g} s "
+                               f"(--wait-workers, --timeout)") from None
+    return client
+
+
+def check_workers(client: Any, expected: str, version: str) -> dict[str, str | None]:
+    """The code check (:func:`ipoc_cosim.sweep.probe.check_worker`) on every current worker: address ->
+    None (fine) or the reason it cannot run this sweep."""
+    import cloudpickle
+
+    from . import probe
+
+    cloudpickle.register_pickle_by_value(probe)
+    out: dict[str, str | None] = {}
+    try:
+        res = client.run(probe.check_worker, expected, version, on_error="return")
+    except Exception as exc:  # noqa: BLE001 — e.g. the scheduler went away meanwhile
+        raise RuntimeError(f"cannot check the Dask workers ({type(exc).__name__}: {exc})") from None
+    for addr, r in res.items():
+        if isinstance(r, BaseException):
+            text = str(r).strip().splitlines()[0] if str(r).strip() else ""
+            out[addr] = f"cannot run the check ({type(r).__name__}{': ' + text if text else ''})"
+        else:
+            out[addr] = r
+    return out
+
+
+def dashboard_line(client: Any) -> str | None:
+    """"dashboard: <url>" when the scheduler serves one and bokeh is importable here; else None."""
+    if importlib.util.find_spec("bokeh") is None:
+        return None
+    try:
+        link = client.dashboard_link
+    except Exception:  # noqa: BLE001
+        return None
+    return f"dashboard: {link}" if link else None
