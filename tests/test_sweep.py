@@ -105,6 +105,30 @@ def test_reference_engine_agrees_with_fmus(serial_4x4, designs, tmp_path):
         assert np.max(np.abs(fa[fin] - fb[fin]) / np.maximum(1.0, np.abs(fa[fin]))) <= 1e-8, c
 
 
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_batch_engine_agrees_with_the_fmu_engine(designs, sweep_fmus, algorithm, tmp_path):
+    """The batch engine (all points of a chunk at once, numpy) against the FMU co-simulation on a random
+    subset with plant mismatch: same status and flags, every number within 1e-9 (absolute, relative above
+    1) per point, for all three controllers."""
+    spec = SweepSpec.from_text({"phi0": "-1.4:1.4", "dphi0": "-8:8", "x_d0": "-0.2:0.2", "dx_d0": "-0.5:0.5",
+                                "m0": "1.0:2.0", "m1": "0.2:0.5", "l": "0.2:0.6"}, samples=10, seed=7)
+    kw = dict(fmus=sweep_fmus, serial=True, progress=False, figure=False)
+    fmu = run_sweep(spec, designs, tmp_path / "fmu", settings=SweepSettings(stop=STOP, algorithm=algorithm), **kw)
+    batch = run_sweep(spec, designs, tmp_path / "batch", settings=SweepSettings(stop=STOP, algorithm=algorithm,
+                                                                               engine="batch"), **kw)
+    a, b = fmu.table(), batch.table()
+    assert batch.batches == 3  # one chunk per controller
+    assert list(a["status"]) == list(b["status"]) and {"ok", "diverged"} <= set(a["status"])
+    for c in ("stabilised", "exceeds_track", "left_box", "point_id"):
+        assert np.array_equal(a[c], b[c]), c
+    for c in ("peak_xd", "peak_u", "peak_phi", "peak_dphi", "final_norm", "t_diverged", "settle_xd", "settle_phi",
+              "V0"):
+        fa, fb = a[c], b[c]
+        assert np.array_equal(np.isfinite(fa), np.isfinite(fb)), c
+        fin = np.isfinite(fa)
+        assert np.all(np.abs(fa[fin] - fb[fin]) <= 1e-9 * np.maximum(1.0, np.abs(fa[fin]))), c
+
+
 def test_diverging_points_are_recorded(designs, sweep_fmus, tmp_path):
     """A mismatched plant (l = 1 m instead of 0.3) makes Theorem 2 blow up (an FMU stops the run on a
     non-finite value) and a heavy cart (m0 = 6 kg) makes LQR fall over (finite state, |phi| > pi/2):

@@ -10,8 +10,9 @@ mismatch per point), the controller is one design. Semantics are those of the FM
 * each step integrated by classic RK4 with ``substeps(step, h_max)`` equal sub-steps, as the plant FMU does.
 
 The arithmetic repeats the FMUs' scalar kernels (:func:`ipoc_cosim.plant.rhs_scalar`,
-:func:`ipoc_cosim.pdc.pdc_scalar`) operation by operation on arrays, so the results equal the FMU engine's
-up to the last bits of numpy's sin/cos against libm's.
+:func:`ipoc_cosim.pdc.pdc_scalar`) operation by operation on arrays (elementwise numpy operations only,
+so each point's numbers do not depend on the chunk it is in), so the results equal the FMU engine's up to
+the last bits of numpy's sin/cos against libm's (on this machine: bit for bit).
 
 The outcome columns are those of :func:`ipoc_cosim.sweep.evaluate.classify`, computed on the fly (no
 trajectory is stored): peaks over the finite samples up to and including the first diverged one, a
@@ -36,18 +37,21 @@ PHI_DIVERGED = math.pi / 2
 _SINC_SMALL = 1e-4
 
 
-def _rhs(m0: np.ndarray, m1: np.ndarray, l: np.ndarray, g: float, x: np.ndarray, u: np.ndarray,
-         out: np.ndarray) -> np.ndarray:
-    """Eq. (4) on (4, P) states, in the operation order of :func:`ipoc_cosim.plant.rhs_scalar`."""
+def _rhs(m0: np.ndarray, m1: np.ndarray, l: np.ndarray, c1: tuple[np.ndarray, np.ndarray, np.ndarray],
+         x: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Eq. (4) on (4, P) states, in the operation order of :func:`ipoc_cosim.plant.rhs_scalar`; c1 holds
+    its per-point constant products (-m1 * g, m1 * l, (m0 + m1) * g), which it forms first as well."""
+    nm1g, m1l, m01g = c1
     phi, dphi = x[2], x[3]
     s = np.sin(phi)
     c = np.cos(phi)
     den = m0 + m1 * s * s
     w2 = dphi * dphi
+    t = m1l * w2 * s
     out[0] = x[1]
-    out[1] = (-m1 * g * s * c + m1 * l * w2 * s + u) / den
+    out[1] = (nm1g * s * c + t + u) / den
     out[2] = dphi
-    out[3] = ((m0 + m1) * g * s - m1 * l * w2 * s * c - u * c) / (l * den)
+    out[3] = (m01g * s - t * c - u * c) / (l * den)
     return out
 
 
@@ -74,9 +78,11 @@ class _Law:
         ab = w[:, None, 0] * w[None, :, 1]                             # (2, 2, P)
         abc = ab[:, :, None] * w[None, None, :, 2]                     # (2, 2, 2, P)
         h = (abc[..., None, :] * w[None, None, None, :, 3]).reshape(16, -1)
+        # elementwise only, in the scalar kernel's order: no BLAS product, whose rounding would depend on
+        # the chunk's size (a table must not depend on how the points were split into tasks)
         K = self.K
         kx = K[:, 0:1] * x[0] + K[:, 1:2] * x[1] + K[:, 2:3] * x[2] + K[:, 3:4] * x[3]  # (16, P)
-        return -np.sum(h * kx, axis=0)
+        return -np.sum(h * kx, axis=0)   # rows added in order r = 1..16, as u -= h_r (K_r . x)
 
 
 def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> list[dict[str, Any]]:
@@ -100,6 +106,7 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
     idx = np.arange(P)
     x = np.stack([col["x_d0"], col["dx_d0"], col["phi0"], col["dphi0"]])
     m0, m1, l = col["m0"].copy(), col["m1"].copy(), col["l"].copy()
+    c1 = (-m1 * s.g, m1 * l, (m0 + m1) * s.g)
     prev = x.copy()
     peak = np.zeros((5, P))           # |x_d|, |dx_d|, |phi|, |dphi|, |u|
     left = np.zeros(P, dtype=bool)
@@ -139,6 +146,7 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
                     r_why[row] = ("non-finite state" if not fb[j] else f"|phi| = {ax[2, b[j]]:.6g} rad > pi/2")
                 idx, x, prev, u, ax = idx[keep], x[:, keep], prev[:, keep], u[keep], ax[:, keep]
                 m0, m1, l = m0[keep], m1[keep], l[keep]
+                c1 = tuple(a[keep] for a in c1)
                 peak, left, last_out = peak[:, keep], left[keep], last_out[:, keep]
                 k1, k2, k3, k4 = (a[:, keep] for a in (k1, k2, k3, k4))
                 if not len(idx):
@@ -152,10 +160,10 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
                 break
             prev = x
             for _ in range(nsub):
-                _rhs(m0, m1, l, s.g, x, u, k1)
-                _rhs(m0, m1, l, s.g, x + half * k1, u, k2)
-                _rhs(m0, m1, l, s.g, x + half * k2, u, k3)
-                _rhs(m0, m1, l, s.g, x + dt * k3, u, k4)
+                _rhs(m0, m1, l, c1, x, u, k1)
+                _rhs(m0, m1, l, c1, x + half * k1, u, k2)
+                _rhs(m0, m1, l, c1, x + half * k2, u, k3)
+                _rhs(m0, m1, l, c1, x + dt * k3, u, k4)
                 x = x + sixth * (k1 + 2.0 * (k2 + k3) + k4)
     if len(idx):  # the points that reached stop
         r_peak[:, idx] = peak

@@ -28,11 +28,14 @@ raises :class:`SweepInterrupted` (a KeyboardInterrupt) carrying the report.
 """
 from __future__ import annotations
 
+import asyncio
 import dataclasses
+import functools
 import hashlib
 import json
 import logging
 import math
+import operator
 import os
 import pickle
 import re
@@ -465,6 +468,20 @@ def _batches(pending: Sequence[int], n: int, size: int) -> list[tuple[int, list[
 
 
 
+class _ByValue:
+    """A callable that Dask pickles as ``pickle.loads(<cloudpickle of it>)``: the task's function arrives
+    by value (:mod:`.probe` is registered with cloudpickle), so a worker that cannot import ipoc_cosim
+    still runs it and says so, instead of failing (and dying) while unpickling the task."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        import cloudpickle
+
+        self.blob = cloudpickle.dumps(fn)
+
+    def __reduce__(self) -> tuple:
+        return (pickle.loads, (self.blob,))
+
+
 def _failed_rows(run: _Run, ids: Sequence[int], exc: BaseException, attempts: int) -> tuple[list[dict], list[int]]:
     """After a task failed ``attempts`` times: the fmu_error rows to store and the ids to run again. A
     :class:`PointError` naming one point of the batch costs that point only (FMU and reference engines);
@@ -530,6 +547,10 @@ def _run_dask(run: _Run) -> None:
     ran: set[str] = set()
     interrupted = lost = False
     token = next(iter(run.jobs.values())).sweep
+    # the client side of distributed logs a lost scheduler as tracebacks and reconnect errors; the sweep
+    # says it in one line (SchedulerLost), so this process's distributed loggers stay quiet meanwhile
+    quiet = quiet_distributed(True, logging.CRITICAL)
+    quiet.__enter__()
     try:
         if client is None:
             target = scheduler_target(ex.scheduler) if ex.workers is None else None
@@ -576,9 +597,9 @@ def _run_dask(run: _Run) -> None:
             local = np.asarray(ids) - c * run.n
             payload = pickle.dumps((run.jobs[name], ids, run.points[local]))
             restrict = sorted(good) if report.refused and good else None
-            fut = client.submit(probe.run_task, expected, version, payload, fmu_future.get("plant"),
-                                fmu_future.get(name), pure=False, retries=ex.retries, workers=restrict,
-                                allow_other_workers=restrict is not None)
+            task = _ByValue(functools.partial(probe.run_task, expected, version, payload))
+            fut = client.submit(operator.call, task, fmu_future.get("plant"), fmu_future.get(name), pure=False,
+                                retries=ex.retries, workers=restrict, allow_other_workers=restrict is not None)
             futures[fut] = (c, ids, refusals)
             ac.add(fut)
 
@@ -607,6 +628,7 @@ def _run_dask(run: _Run) -> None:
         # after a Ctrl-C or a lost scheduler: no warnings about lost or cancelled work while shutting down
         with quiet_distributed(interrupted or lost, logging.CRITICAL if lost else logging.ERROR):
             _shutdown(client, list(futures), own_client, own_cluster, interrupted, lost, token)
+        quiet.__exit__(None, None, None)
 
 
 def _address(client: Any) -> str:
@@ -631,7 +653,14 @@ def _collect(run: _Run, fut: Any, c: int, ids: list[int], refusals: int, client:
     """Handle one finished task: store its rows, or a refused worker's hand-back, or a failure."""
     ex, report = run.ex, run.report
     if fut.status == "finished":
-        kind, addr, payload = fut.result()
+        if getattr(client, "status", "running") != "running":
+            raise SchedulerLost(_address(client), report)
+        try:
+            kind, addr, payload = fut.result()
+        except (OSError, asyncio.CancelledError, TimeoutError):
+            if getattr(client, "status", "running") != "running" or _is_lost(client, fut):
+                raise SchedulerLost(_address(client), report) from None
+            raise
         if kind == "rows":
             run.record(payload)
             ran.add(addr)
