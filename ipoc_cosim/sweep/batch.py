@@ -38,13 +38,14 @@ _SINC_SMALL = 1e-4
 
 
 def _rhs(m0: np.ndarray, m1: np.ndarray, l: np.ndarray, c1: tuple[np.ndarray, np.ndarray, np.ndarray],
-         x: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
+         x: np.ndarray, u: np.ndarray, out: np.ndarray, sc: "tuple[np.ndarray, np.ndarray] | None" = None
+         ) -> np.ndarray:
     """Eq. (4) on (4, P) states, in the operation order of :func:`ipoc_cosim.plant.rhs_scalar`; c1 holds
-    its per-point constant products (-m1 * g, m1 * l, (m0 + m1) * g), which it forms first as well."""
+    its per-point constant products (-m1 * g, m1 * l, (m0 + m1) * g), which it forms first as well; sc:
+    sin and cos of x[2] when already known."""
     nm1g, m1l, m01g = c1
     phi, dphi = x[2], x[3]
-    s = np.sin(phi)
-    c = np.cos(phi)
+    s, c = sc if sc is not None else (np.sin(phi), np.cos(phi))
     den = m0 + m1 * s * s
     w2 = dphi * dphi
     t = m1l * w2 * s
@@ -65,13 +66,13 @@ class _Law:
         self.span = self.hi - self.lo
         self.m0, self.m1 = float(design.params.m0), float(design.params.m1)
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
+    def __call__(self, x: np.ndarray, s: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """u (P,) at states x (4, P); s, c: sin and cos of x[2] (shared with the plant's first RK4 stage)."""
         phi, dphi = x[2], x[3]
-        s = np.sin(phi)
         small = np.abs(phi) < _SINC_SMALL
         p2 = phi * phi
         sinc = np.where(small, 1.0 - p2 / 6.0 + p2 * p2 / 120.0, s / np.where(small, 1.0, phi))
-        prem = np.stack([1.0 / (self.m0 + self.m1 * s * s), np.cos(phi), sinc, dphi * s])  # (4, P)
+        prem = np.stack([1.0 / (self.m0 + self.m1 * s * s), c, sinc, dphi * s])  # (4, P)
         v = np.minimum(np.maximum(prem, self.lo), self.hi)
         w0 = (self.hi - v) / self.span
         w = np.stack([w0, 1.0 - w0])                                   # (2, 4, P): w[b, k]
@@ -81,8 +82,13 @@ class _Law:
         # elementwise only, in the scalar kernel's order: no BLAS product, whose rounding would depend on
         # the chunk's size (a table must not depend on how the points were split into tasks)
         K = self.K
-        kx = K[:, 0:1] * x[0] + K[:, 1:2] * x[1] + K[:, 2:3] * x[2] + K[:, 3:4] * x[3]  # (16, P)
-        return -np.sum(h * kx, axis=0)   # rows added in order r = 1..16, as u -= h_r (K_r . x)
+        kx = np.multiply(K[:, 0:1], x[0])                              # (16, P)
+        tmp = np.empty_like(kx)
+        for j in (1, 2, 3):
+            np.multiply(K[:, j:j + 1], x[j], out=tmp)
+            np.add(kx, tmp, out=kx)
+        np.multiply(h, kx, out=kx)
+        return -np.sum(kx, axis=0)   # rows added in order r = 1..16, as u -= h_r (K_r . x)
 
 
 def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> list[dict[str, Any]]:
@@ -122,7 +128,11 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
     k1, k2, k3, k4 = (np.empty((4, P)) for _ in range(4))
     with np.errstate(all="ignore"):
         for k in range(steps + 1):
-            u = law(x if (s.algorithm == "gauss-seidel" or k == 0) else prev)
+            sx, cx = np.sin(x[2]), np.cos(x[2])
+            if s.algorithm == "gauss-seidel" or k == 0:
+                u = law(x, sx, cx)
+            else:
+                u = law(prev, sp, cp)
             ax = np.abs(x)
             fin = np.isfinite(x).all(axis=0)
             bad = ~fin | ~(ax[2] <= PHI_DIVERGED)
@@ -145,6 +155,7 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
                 for j, row in enumerate(rows):
                     r_why[row] = ("non-finite state" if not fb[j] else f"|phi| = {ax[2, b[j]]:.6g} rad > pi/2")
                 idx, x, prev, u, ax = idx[keep], x[:, keep], prev[:, keep], u[keep], ax[:, keep]
+                sx, cx = sx[keep], cx[keep]
                 m0, m1, l = m0[keep], m1[keep], l[keep]
                 c1 = tuple(a[keep] for a in c1)
                 peak, left, last_out = peak[:, keep], left[keep], last_out[:, keep]
@@ -158,9 +169,9 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
             last_out[1] = np.where(ax[2] > band * peak[2], k, last_out[1])
             if k == steps:
                 break
-            prev = x
-            for _ in range(nsub):
-                _rhs(m0, m1, l, c1, x, u, k1)
+            prev, sp, cp = x, sx, cx
+            for j in range(nsub):
+                _rhs(m0, m1, l, c1, x, u, k1, (sx, cx) if j == 0 else None)
                 _rhs(m0, m1, l, c1, x + half * k1, u, k2)
                 _rhs(m0, m1, l, c1, x + half * k2, u, k3)
                 _rhs(m0, m1, l, c1, x + dt * k3, u, k4)
