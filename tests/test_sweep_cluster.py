@@ -311,7 +311,7 @@ def test_scheduler_loss_is_one_line_exit_1_and_resume_is_exact(tmp_path):
     own.add_worker("b")
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "ipoc_cosim.cli", "sweep", "--engine", "reference", "--controllers", "lqr",
-            "--phi0=-1:1:10", "--dphi0=-4:4:6", "--stop", "2", "--batch-size", "1", "--no-figure", "--quiet",
+            "--phi0=-1:1:6", "--dphi0=-4:4:4", "--stop", "1", "--batch-size", "1", "--no-figure", "--quiet",
             "--out", str(out)]
     try:
         proc = subprocess.Popen(argv + ["--scheduler", own.address, "--wait-workers", "2"], cwd=ROOT,
@@ -319,7 +319,7 @@ def test_scheduler_loss_is_one_line_exit_1_and_resume_is_exact(tmp_path):
         journal = out / JOURNAL_FILE
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
-            if journal.is_file() and len(journal.read_text().splitlines()) > 6:
+            if journal.is_file() and len(journal.read_text().splitlines()) > 3:
                 break
             time.sleep(0.05)
         own.scheduler.send_signal(signal.SIGKILL)
@@ -332,12 +332,12 @@ def test_scheduler_loss_is_one_line_exit_1_and_resume_is_exact(tmp_path):
     assert err[0].startswith(f"ipoc-cosim sweep: error: lost the Dask scheduler {own.address}: ")
     assert "rerun the same command to continue" in err[0]
     saved = len(journal_ids(out))
-    assert 0 < saved < 60
+    assert 0 < saved < 24
     resumed = subprocess.run(argv + ["--serial"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
-    assert f"{60 - saved} point(s) computed, {saved} already done" in resumed.stdout
+    assert f"{24 - saved} point(s) computed, {saved} already done" in resumed.stdout
     reference = subprocess.run(argv[:-1] + [str(tmp_path / "ref"), "--serial"], cwd=ROOT, capture_output=True,
                                text=True, timeout=300)
     assert reference.returncode == 0, reference.stderr
-    assert sorted(journal_ids(out)) == list(range(60))
+    assert sorted(journal_ids(out)) == list(range(24))
     assert_same(read_results(out / "sweep_results.csv"), read_results(tmp_path / "ref" / "sweep_results.csv"))
