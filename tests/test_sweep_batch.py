@@ -193,3 +193,19 @@ def test_cli_roa_prints_and_stores_the_ratio(tmp_path, capsys):
     with pytest.raises(ValueError, match="--roa maps a grid"):
         a = parser.parse_args(["sweep", "--roa", "--random", "5", "--out", str(tmp_path / "x")])
         a.func(a)
+
+
+# ---- dashboard ----------------------------------------------------------------------------------------
+def test_dashboard_line_only_with_bokeh(monkeypatch):
+    import importlib.util
+
+    from ipoc_cosim.sweep import cluster
+
+    class FakeClient:
+        dashboard_link = "http://127.0.0.1:8787/status"
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(cluster.importlib.util, "find_spec", lambda name: None if name == "bokeh" else real(name))
+    assert cluster.dashboard_line(FakeClient()) is None
+    monkeypatch.setattr(cluster.importlib.util, "find_spec", lambda name: object() if name == "bokeh" else real(name))
+    assert cluster.dashboard_line(FakeClient()) == "dashboard: http://127.0.0.1:8787/status"
