@@ -190,7 +190,7 @@ def table(r: dict) -> list[str]:
         return []
     c, b, f, m = r["cluster"], r["batch"], r["fmu_engine"], r["rss"]
     lines = [
-        f"| Sweep | measured | target |",
+        "| Sweep | measured | target |",
         "|---|---|---|",
         f"| FMU engine, {c['grid']} grid x {len(c['controllers'])} controllers = {c['points']} points, "
         f"{c['stop_s']:g} s at {c['step_s'] * 1e3:g} ms: serial / {c['workers']}-worker cluster points/s (median of "

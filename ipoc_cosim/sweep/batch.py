@@ -126,6 +126,7 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
     r_last = np.full((2, P), -1)
     r_peak_end = np.zeros((2, P))
     k1, k2, k3, k4 = (np.empty((4, P)) for _ in range(4))
+    sp = cp = np.empty(0)  # sin, cos of the previous state's phi (Jacobi), set after the first step
     with np.errstate(all="ignore"):
         for k in range(steps + 1):
             sx, cx = np.sin(x[2]), np.cos(x[2])

@@ -47,7 +47,7 @@ import hashlib
 import math
 import threading
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -55,7 +55,7 @@ from ..closed_loop import CONTROLLER, PLANT, closed_loop_system
 from ..cosim import CosimError, CosimInterrupted, Master
 from ..design import Design
 from ..params import STATE_NAMES, Params
-from .spec import AXES, STATUSES, SweepSettings
+from .spec import AXES, STATUSES, SweepSettings  # noqa: F401 — STATUSES re-exported here
 
 #: |phi| above this (rad) at any communication point: diverged.
 PHI_DIVERGED = math.pi / 2
