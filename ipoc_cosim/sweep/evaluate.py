@@ -159,6 +159,9 @@ class _Entry:
 
 #: sweep token -> (plant sha256, controller sha256, step, algorithm) -> the Masters built for it.
 _CACHES: dict[str, dict[tuple, list[_Entry]]] = {}
+#: Sweeps whose cache was cleared: a cancelled task of theirs that still starts here builds an uncached
+#: Master, closed when it ends (nothing of an ended sweep stays on a shared worker).
+_ENDED: set[str] = set()
 _LOCK = threading.Lock()
 
 
@@ -179,7 +182,10 @@ def _checkout(job: Job, plant_fmu: bytes, controller_fmu: bytes) -> _Entry:
     entry = _Entry(Master(closed_loop_system(plant_fmu, controller_fmu), step=s.step, algorithm=s.algorithm))
     entry.busy = True
     with _LOCK:
-        _CACHES.setdefault(job.sweep, {}).setdefault(key, []).append(entry)
+        if job.sweep and job.sweep in _ENDED:  # a task that started after its sweep ended: not cached
+            entry.retired = True
+        else:
+            _CACHES.setdefault(job.sweep, {}).setdefault(key, []).append(entry)
     return entry
 
 
@@ -226,6 +232,8 @@ def clear_cache(sweep: str | None = None) -> int:
             _CACHES.clear()
         else:
             dropped = [_CACHES.pop(sweep, {})]
+            if sweep:
+                _ENDED.add(sweep)
         entries = [e for c in dropped for v in c.values() for e in v]
         idle = []
         for e in entries:
