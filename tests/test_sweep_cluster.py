@@ -129,22 +129,20 @@ def test_two_concurrent_sweeps_keep_their_fmus(cluster, admin, designs, fmus_exa
     serial_paper = run_sweep(SweepSpec.from_text(GRID), paper, tmp_path / "sp", settings=SweepSettings(stop=STOP),
                              fmus=fmus_paper, serial=True, progress=False, figure=False).table()
     assert not np.array_equal(serial_paper["peak_u"], serial_exact["peak_u"])  # the two sweeps differ
-    results: dict = {}
-
-    def run(name, ds, fmus):
-        results[name] = run_sweep(SweepSpec.from_text(GRID), ds, tmp_path / name, settings=SweepSettings(stop=STOP),
-                                  fmus=fmus, scheduler=cluster.address, batch_size=1, progress=False, figure=False)
-
-    threads = [threading.Thread(target=run, args=("a", {"theorem2": designs["theorem2"]}, fmus_exact)),
-               threading.Thread(target=run, args=("b", paper, fmus_paper))]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(300)
-    assert set(results) == {"a", "b"}
-    assert_same(results["a"].table(), serial_exact)
-    assert_same(results["b"].table(), serial_paper)
-    assert 1 <= results["a"].workers <= 2 and results["a"].refused == {}
+    # sweep B in its own process (the CLI, as a second user would run it), sweep A here, at the same time
+    b_out = tmp_path / "b"
+    proc = subprocess.Popen([sys.executable, "-m", "ipoc_cosim.cli", "sweep", "--model", "paper", "--controllers",
+                             "theorem2", "--phi0=-1:1:4", "--dphi0=-6:6:4", "--stop", str(STOP), "--batch-size", "1",
+                             "--scheduler", cluster.address, "--quiet", "--no-figure", "--out", str(b_out)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    a = run_sweep(SweepSpec.from_text(GRID), {"theorem2": designs["theorem2"]}, tmp_path / "a",
+                  settings=SweepSettings(stop=STOP), fmus=fmus_exact, scheduler=cluster.address, batch_size=1,
+                  progress=False, figure=False)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert_same(a.table(), serial_exact)
+    assert_same(read_results(b_out / "sweep_results.csv"), serial_paper)
+    assert 1 <= a.workers <= 2 and a.refused == {}
     # nothing of either sweep is left in the workers' caches
     from ipoc_cosim.sweep.evaluate import cache_size
 

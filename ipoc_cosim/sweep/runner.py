@@ -11,8 +11,9 @@ retries, waiting for workers, progress). Dask (start-up and connection in :mod:`
 * every worker's code is checked before any point (:mod:`.probe`: same package version and code hash,
   :mod:`.fingerprint`); a worker that differs or cannot import ``ipoc_cosim`` is refused with one line
   naming it and gets no work (a worker joining later is checked by its first task, which it hands back);
-* the FMU bytes are uploaded once under names made from their SHA-256 (``ipoc-fmu-<sha256>``), so sweeps
-  sharing a scheduler never get each other's FMUs; each worker builds its Masters lazily on first use, in
+* the FMU bytes are uploaded once under names made from their SHA-256 and the sweep's token
+  (``ipoc-fmu-<sha256>-<token>``), so sweeps sharing a scheduler never get each other's FMUs (nor release
+  each other's uploads); each worker builds its Masters lazily on first use, in
   a cache of this sweep only (:mod:`.evaluate`), cleared on every worker when the sweep ends;
 * nothing is pinned to a worker: a lost or late worker only moves work elsewhere (Dask reschedules);
 * a task that raises is retried ``retries`` times by Dask; then the failing point is stored as
@@ -583,11 +584,12 @@ def _run_dask(run: _Run) -> None:
         size = ex.batch_size or auto_batch_size(len(run.pending), len(good), engine)
         batches = _batches(run.pending, run.n, size)
         report.batch_size, report.batches = size, len(batches)
-        # content-addressed upload: a name is the SHA-256 of the bytes, so two sweeps never share a name
-        # for different FMUs (and share the upload when the bytes are the same)
-        uploads = {f"{FMU_KEY_PREFIX}{fmu_key(b)}": b for b in run.fmu_data.values()}
+        # content-addressed upload: a name is the SHA-256 of the bytes (so two sweeps never share a name for
+        # different FMUs) plus this sweep's token: scattered data has no recipe, and a key scattered by two
+        # clients can be forgotten when the first releases it, leaving the other's tasks waiting forever
+        uploads = {_upload_name(b, token): b for b in run.fmu_data.values()}
         scattered = client.scatter(uploads, broadcast=True, hash=False) if uploads else {}
-        fmu_future = {k: scattered[f"{FMU_KEY_PREFIX}{fmu_key(b)}"] for k, b in run.fmu_data.items()}
+        fmu_future = {k: scattered[_upload_name(b, token)] for k, b in run.fmu_data.items()}
         t0 = time.perf_counter()
         report.setup_time = t0 - run.t_start
         ac = as_completed()
@@ -629,6 +631,11 @@ def _run_dask(run: _Run) -> None:
         with quiet_distributed(interrupted or lost, logging.CRITICAL if lost else logging.ERROR):
             _shutdown(client, list(futures), own_client, own_cluster, interrupted, lost, token)
         quiet.__exit__(None, None, None)
+
+
+def _upload_name(data: bytes, token: str) -> str:
+    """The Dask key of an uploaded FMU: ``ipoc-fmu-<sha256 of the bytes>-<sweep token>``."""
+    return f"{FMU_KEY_PREFIX}{fmu_key(data)}-{token}"
 
 
 def _address(client: Any) -> str:
