@@ -37,58 +37,119 @@ PHI_DIVERGED = math.pi / 2
 _SINC_SMALL = 1e-4
 
 
-def _rhs(m0: np.ndarray, m1: np.ndarray, l: np.ndarray, c1: tuple[np.ndarray, np.ndarray, np.ndarray],
-         x: np.ndarray, u: np.ndarray, out: np.ndarray, sc: "tuple[np.ndarray, np.ndarray] | None" = None
-         ) -> np.ndarray:
-    """Eq. (4) on (4, P) states, in the operation order of :func:`ipoc_cosim.plant.rhs_scalar`; c1 holds
-    its per-point constant products (-m1 * g, m1 * l, (m0 + m1) * g), which it forms first as well; sc:
-    sin and cos of x[2] when already known."""
-    nm1g, m1l, m01g = c1
+def _rhs(p: "_Plant", x: np.ndarray, u: np.ndarray, out: np.ndarray, b: "_Scratch",
+         sc: "tuple[np.ndarray, np.ndarray] | None" = None) -> None:
+    """Eq. (4) on (4, n) states into out (4, n), in the operation order of :func:`ipoc_cosim.plant.rhs_scalar`
+    (its per-point constant products -m1 * g, m1 * l, (m0 + m1) * g formed first, as there); sc: sin and cos
+    of x[2] when already known. Every intermediate goes to b's buffers (no allocation)."""
     phi, dphi = x[2], x[3]
-    s, c = sc if sc is not None else (np.sin(phi), np.cos(phi))
-    den = m0 + m1 * s * s
-    w2 = dphi * dphi
-    t = m1l * w2 * s
-    out[0] = x[1]
-    out[1] = (nm1g * s * c + t + u) / den
-    out[2] = dphi
-    out[3] = (m01g * s - t * c - u * c) / (l * den)
-    return out
+    if sc is None:
+        s, c = np.sin(phi, out=b.s), np.cos(phi, out=b.c)
+    else:
+        s, c = sc
+    den, w2, t, tmp = b.den, b.w2, b.t, b.tmp
+    np.multiply(p.m1, s, out=den)
+    np.multiply(den, s, out=den)
+    np.add(p.m0, den, out=den)                 # m0 + m1 * s * s
+    np.multiply(dphi, dphi, out=w2)
+    np.multiply(p.m1l, w2, out=t)
+    np.multiply(t, s, out=t)                   # m1 * l * w2 * s
+    np.copyto(out[0], x[1])
+    o1 = out[1]
+    np.multiply(p.nm1g, s, out=o1)
+    np.multiply(o1, c, out=o1)
+    np.add(o1, t, out=o1)
+    np.add(o1, u, out=o1)
+    np.divide(o1, den, out=o1)                 # (-m1 g s c + t + u) / den
+    np.copyto(out[2], dphi)
+    o3 = out[3]
+    np.multiply(p.m01g, s, out=o3)
+    np.multiply(t, c, out=tmp)
+    np.subtract(o3, tmp, out=o3)
+    np.multiply(u, c, out=tmp)
+    np.subtract(o3, tmp, out=o3)
+    np.multiply(p.l, den, out=tmp)
+    np.divide(o3, tmp, out=o3)                 # ((m0 + m1) g s - t c - u c) / (l den)
+
+
+class _Plant:
+    """Per-point plant parameters (n,) and eq. (4)'s constant products, formed as rhs_scalar forms them."""
+
+    def __init__(self, m0: np.ndarray, m1: np.ndarray, l: np.ndarray, g: float) -> None:
+        self.m0, self.m1, self.l = m0, m1, l
+        self.nm1g, self.m1l, self.m01g = -m1 * g, m1 * l, (m0 + m1) * g
+
+    def take(self, keep: np.ndarray) -> "_Plant":
+        new = object.__new__(_Plant)
+        for k, v in vars(self).items():
+            setattr(new, k, v[keep])
+        return new
+
+
+class _Scratch:
+    """Work buffers for n live points: RK4 stages, plant and law intermediates (reallocated only when
+    points leave)."""
+
+    def __init__(self, n: int) -> None:
+        e = np.empty
+        self.k1, self.k2, self.k3, self.k4, self.xs, self.acc = (e((4, n)) for _ in range(6))
+        self.s, self.c, self.den, self.w2, self.t, self.tmp = (e(n) for _ in range(6))
+        self.prem, self.w = e((4, n)), e((2, 4, n))
+        self.ab, self.abc, self.h = e((2, 2, n)), e((2, 2, 2, n)), e((2, 2, 2, 2, n))
+        self.h16 = self.h.reshape(16, n)
+        self.kx, self.kt = e((16, n)), e((16, n))
+        self.small, self.b1, self.b2, self.fin4 = e(n, bool), e(n, bool), e(n, bool), e((4, n), bool)
+        self.ax, self.au, self.peak_band = e((4, n)), e(n), e(n)
 
 
 class _Law:
-    """The design's PDC law on (4, P) states, in the operation order of :func:`ipoc_cosim.pdc.pdc_scalar`."""
+    """The design's PDC law on (4, n) states, in the operation order of :func:`ipoc_cosim.pdc.pdc_scalar`."""
 
     def __init__(self, design: Design) -> None:
         self.K = np.asarray(design.K, dtype=float)                    # (16, 4)
+        self.Kc = tuple(np.ascontiguousarray(self.K[:, j:j + 1]) for j in range(4))
         b = np.asarray(design.bounds, dtype=float)                    # (4, 2)
         self.lo, self.hi = b[:, 0][:, None], b[:, 1][:, None]
         self.span = self.hi - self.lo
         self.m0, self.m1 = float(design.params.m0), float(design.params.m1)
 
-    def __call__(self, x: np.ndarray, s: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """u (P,) at states x (4, P); s, c: sin and cos of x[2] (shared with the plant's first RK4 stage)."""
+    def __call__(self, x: np.ndarray, s: np.ndarray, c: np.ndarray, out: np.ndarray, b: _Scratch) -> None:
+        """u (n,) into out at states x (4, n); s, c: sin and cos of x[2] (shared with the plant's first RK4
+        stage)."""
         phi, dphi = x[2], x[3]
-        small = np.abs(phi) < _SINC_SMALL
-        p2 = phi * phi
-        sinc = np.where(small, 1.0 - p2 / 6.0 + p2 * p2 / 120.0, s / np.where(small, 1.0, phi))
-        prem = np.stack([1.0 / (self.m0 + self.m1 * s * s), c, sinc, dphi * s])  # (4, P)
-        v = np.minimum(np.maximum(prem, self.lo), self.hi)
-        w0 = (self.hi - v) / self.span
-        w = np.stack([w0, 1.0 - w0])                                   # (2, 4, P): w[b, k]
-        ab = w[:, None, 0] * w[None, :, 1]                             # (2, 2, P)
-        abc = ab[:, :, None] * w[None, None, :, 2]                     # (2, 2, 2, P)
-        h = (abc[..., None, :] * w[None, None, None, :, 3]).reshape(16, -1)
+        pr = b.prem
+        np.multiply(self.m1, s, out=pr[0])
+        np.multiply(pr[0], s, out=pr[0])
+        np.add(self.m0, pr[0], out=pr[0])
+        np.divide(1.0, pr[0], out=pr[0])                               # 1 / (m0 + m1 s s)
+        np.copyto(pr[1], c)
+        np.divide(s, phi, out=pr[2])                                   # sinc, |phi| >= 1e-4
+        np.abs(phi, out=b.tmp)
+        np.less(b.tmp, _SINC_SMALL, out=b.small)
+        if b.small.any():                                              # its series below 1e-4
+            i = np.flatnonzero(b.small)
+            p2 = phi[i] * phi[i]
+            pr[2, i] = 1.0 - p2 / 6.0 + p2 * p2 / 120.0
+        np.multiply(dphi, s, out=pr[3])
+        np.maximum(pr, self.lo, out=pr)
+        np.minimum(pr, self.hi, out=pr)
+        w = b.w                                                        # (2, 4, n): w[b, k]
+        np.subtract(self.hi, pr, out=w[0])
+        np.divide(w[0], self.span, out=w[0])
+        np.subtract(1.0, w[0], out=w[1])
+        np.multiply(w[:, None, 0], w[None, :, 1], out=b.ab)            # (2, 2, n)
+        np.multiply(b.ab[:, :, None], w[None, None, :, 2], out=b.abc)  # (2, 2, 2, n)
+        np.multiply(b.abc[..., None, :], w[None, None, None, :, 3], out=b.h)
         # elementwise only, in the scalar kernel's order: no BLAS product, whose rounding would depend on
         # the chunk's size (a table must not depend on how the points were split into tasks)
-        K = self.K
-        kx = np.multiply(K[:, 0:1], x[0])                              # (16, P)
-        tmp = np.empty_like(kx)
+        kx, kt = b.kx, b.kt
+        np.multiply(self.Kc[0], x[0], out=kx)                          # (16, n)
         for j in (1, 2, 3):
-            np.multiply(K[:, j:j + 1], x[j], out=tmp)
-            np.add(kx, tmp, out=kx)
-        np.multiply(h, kx, out=kx)
-        return -np.sum(kx, axis=0)   # rows added in order r = 1..16, as u -= h_r (K_r . x)
+            np.multiply(self.Kc[j], x[j], out=kt)
+            np.add(kx, kt, out=kx)
+        np.multiply(b.h16, kx, out=kx)
+        np.sum(kx, axis=0, out=out)   # rows added in order r = 1..16, as u -= h_r (K_r . x)
+        np.negative(out, out=out)
 
 
 def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> list[dict[str, Any]]:
@@ -105,15 +166,15 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
     dt = h / nsub
     half, sixth = 0.5 * dt, dt / 6.0
     law = _Law(design)
+    jacobi = s.algorithm != "gauss-seidel"
     phi_max, dphi_max = float(design.box.phi_max), float(design.box.dphi_max)
     band = s.band
 
-    # working arrays over the live points (diverged points leave them); idx maps them to rows of the result
+    # working arrays over the live points (diverged points leave them); idx maps them to rows of the result.
+    # Each step works in place in preallocated buffers, reallocated (smaller) only when points leave.
     idx = np.arange(P)
     x = np.stack([col["x_d0"], col["dx_d0"], col["phi0"], col["dphi0"]])
-    m0, m1, l = col["m0"].copy(), col["m1"].copy(), col["l"].copy()
-    c1 = (-m1 * s.g, m1 * l, (m0 + m1) * s.g)
-    prev = x.copy()
+    plant = _Plant(col["m0"].copy(), col["m1"].copy(), col["l"].copy(), s.g)
     peak = np.zeros((5, P))           # |x_d|, |dx_d|, |phi|, |dphi|, |u|
     left = np.zeros(P, dtype=bool)
     last_out = np.full((2, P), -1)    # last sample outside the settling band of x_d, phi
@@ -125,58 +186,85 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
     r_final = np.full((4, P), np.nan)
     r_last = np.full((2, P), -1)
     r_peak_end = np.zeros((2, P))
-    k1, k2, k3, k4 = (np.empty((4, P)) for _ in range(4))
-    sp = cp = np.empty(0)  # sin, cos of the previous state's phi (Jacobi), set after the first step
+    b = _Scratch(P)
+    u, prev = np.empty(P), np.empty((4, P))
+    sx, cx, sp, cp = (np.empty(P) for _ in range(4))  # sin, cos of this and (Jacobi) the previous state's phi
     with np.errstate(all="ignore"):
         for k in range(steps + 1):
-            sx, cx = np.sin(x[2]), np.cos(x[2])
-            if s.algorithm == "gauss-seidel" or k == 0:
-                u = law(x, sx, cx)
+            np.sin(x[2], out=sx)
+            np.cos(x[2], out=cx)
+            if jacobi and k > 0:
+                law(prev, sp, cp, u, b)
             else:
-                u = law(prev, sp, cp)
-            ax = np.abs(x)
-            fin = np.isfinite(x).all(axis=0)
-            bad = ~fin | ~(ax[2] <= PHI_DIVERGED)
+                law(x, sx, cx, u, b)
+            ax = np.abs(x, out=b.ax)
+            np.isfinite(x, out=b.fin4)
+            fin = b.fin4.all(axis=0)
+            np.less_equal(ax[2], PHI_DIVERGED, out=b.b1)
+            bad = ~(fin & b.b1)
             if bad.any():
-                b = np.nonzero(bad)[0]
+                bi = np.nonzero(bad)[0]
                 keep = np.nonzero(~bad)[0]
-                fb = fin[b]
-                pk = peak[:, b]
-                pk[:4, fb] = np.maximum(pk[:4, fb], ax[:, b][:, fb])
-                left_b = left[b] | (fb & ((ax[2, b] > phi_max) | (ax[3, b] > dphi_max)))
-                ub = np.abs(u[b])
+                fb = fin[bi]
+                pk = peak[:, bi]
+                pk[:4, fb] = np.maximum(pk[:4, fb], ax[:, bi][:, fb])
+                left_b = left[bi] | (fb & ((ax[2, bi] > phi_max) | (ax[3, bi] > dphi_max)))
+                ub = np.abs(u[bi])
                 uf = np.isfinite(ub)
                 pk[4, uf] = np.maximum(pk[4, uf], ub[uf])
-                rows = idx[b]
+                rows = idx[bi]
                 seen = k > 0  # with no finite sample at all the peaks stay NaN (as classify)
                 r_peak[:, rows] = np.where(seen | fb, pk, np.nan)
                 r_peak[4, rows] = np.where(seen | uf, pk[4], np.nan)
                 r_left[rows] = left_b
                 r_div[rows] = k * h
                 for j, row in enumerate(rows):
-                    r_why[row] = ("non-finite state" if not fb[j] else f"|phi| = {ax[2, b[j]]:.6g} rad > pi/2")
-                idx, x, prev, u, ax = idx[keep], x[:, keep], prev[:, keep], u[keep], ax[:, keep]
-                sx, cx = sx[keep], cx[keep]
-                m0, m1, l = m0[keep], m1[keep], l[keep]
-                c1 = tuple(a[keep] for a in c1)
-                peak, left, last_out = peak[:, keep], left[keep], last_out[:, keep]
-                k1, k2, k3, k4 = (a[:, keep] for a in (k1, k2, k3, k4))
-                if not len(idx):
+                    r_why[row] = ("non-finite state" if not fb[j] else f"|phi| = {ax[2, bi[j]]:.6g} rad > pi/2")
+                n = len(keep)
+                if not n:
+                    idx = idx[keep]
                     break
+                idx, x, u, sx, cx = idx[keep], x[:, keep], u[keep], sx[keep], cx[keep]
+                plant = plant.take(keep)
+                peak, left, last_out = peak[:, keep], left[keep], last_out[:, keep]
+                b = _Scratch(n)
+                ax = b.ax
+                np.abs(x, out=ax)
+                prev, sp, cp = np.empty((4, n)), np.empty(n), np.empty(n)
             np.maximum(peak[:4], ax, out=peak[:4])
-            np.maximum(peak[4], np.abs(u), out=peak[4])
-            left |= (ax[2] > phi_max) | (ax[3] > dphi_max)
-            last_out[0] = np.where(ax[0] > band * peak[0], k, last_out[0])
-            last_out[1] = np.where(ax[2] > band * peak[2], k, last_out[1])
+            np.abs(u, out=b.au)
+            np.maximum(peak[4], b.au, out=peak[4])
+            np.greater(ax[2], phi_max, out=b.b1)
+            np.greater(ax[3], dphi_max, out=b.b2)
+            np.logical_or(b.b1, b.b2, out=b.b1)
+            np.logical_or(left, b.b1, out=left)
+            for r, a in ((0, 0), (1, 2)):
+                np.multiply(band, peak[a], out=b.peak_band)
+                np.greater(ax[a], b.peak_band, out=b.b1)
+                np.copyto(last_out[r], k, where=b.b1)
             if k == steps:
                 break
-            prev, sp, cp = x, sx, cx
+            if jacobi:
+                np.copyto(prev, x)
+            k1, k2, k3, k4, xs, acc = b.k1, b.k2, b.k3, b.k4, b.xs, b.acc
             for j in range(nsub):
-                _rhs(m0, m1, l, c1, x, u, k1, (sx, cx) if j == 0 else None)
-                _rhs(m0, m1, l, c1, x + half * k1, u, k2)
-                _rhs(m0, m1, l, c1, x + half * k2, u, k3)
-                _rhs(m0, m1, l, c1, x + dt * k3, u, k4)
-                x = x + sixth * (k1 + 2.0 * (k2 + k3) + k4)
+                _rhs(plant, x, u, k1, b, (sx, cx) if j == 0 else None)
+                np.multiply(half, k1, out=xs)
+                np.add(x, xs, out=xs)
+                _rhs(plant, xs, u, k2, b)
+                np.multiply(half, k2, out=xs)
+                np.add(x, xs, out=xs)
+                _rhs(plant, xs, u, k3, b)
+                np.multiply(dt, k3, out=xs)
+                np.add(x, xs, out=xs)
+                _rhs(plant, xs, u, k4, b)
+                np.add(k2, k3, out=acc)
+                np.multiply(2.0, acc, out=acc)
+                np.add(k1, acc, out=acc)
+                np.add(acc, k4, out=acc)
+                np.multiply(sixth, acc, out=acc)
+                np.add(x, acc, out=x)      # x + sixth * (k1 + 2 (k2 + k3) + k4)
+            sx, sp, cx, cp = sp, sx, cp, cx  # sp, cp: sin, cos of the state the step started from
     if len(idx):  # the points that reached stop
         r_peak[:, idx] = peak
         r_left[idx] = left
