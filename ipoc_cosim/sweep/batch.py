@@ -97,6 +97,13 @@ class _Scratch:
         self.prem, self.w = e((4, n)), e((2, 4, n))
         self.ab, self.abc, self.h = e((2, 2, n)), e((2, 2, 2, n)), e((2, 2, 2, 2, n))
         self.h16 = self.h.reshape(16, n)
+        w, ab, abc, h = self.w, self.ab, self.abc, self.h
+        # the rule weights' products as (factor, factor, result) rows, in memberships_scalar's order:
+        # h[a, b, c, d] = ((w[a, 0] w[b, 1]) w[c, 2]) w[d, 3]; 1-d products beat broadcasting ones here
+        self.products = ([(w[i, 0], w[j, 1], ab[i, j]) for i in (0, 1) for j in (0, 1)]
+                         + [(ab[i, j], w[k, 2], abc[i, j, k]) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+                         + [(abc[i, j, k], w[m, 3], h[i, j, k, m]) for i in (0, 1) for j in (0, 1) for k in (0, 1)
+                            for m in (0, 1)])
         self.kx, self.kt = e((16, n)), e((16, n))
         self.small, self.b1, self.b2, self.fin4 = e(n, bool), e(n, bool), e(n, bool), e((4, n), bool)
         self.ax, self.au, self.peak_band = e((4, n)), e(n), e(n)
@@ -137,9 +144,8 @@ class _Law:
         np.subtract(self.hi, pr, out=w[0])
         np.divide(w[0], self.span, out=w[0])
         np.subtract(1.0, w[0], out=w[1])
-        np.multiply(w[:, None, 0], w[None, :, 1], out=b.ab)            # (2, 2, n)
-        np.multiply(b.ab[:, :, None], w[None, None, :, 2], out=b.abc)  # (2, 2, 2, n)
-        np.multiply(b.abc[..., None, :], w[None, None, None, :, 3], out=b.h)
+        for f1, f2, o in b.products:                                   # h (16, n)
+            np.multiply(f1, f2, out=o)
         # elementwise only, in the scalar kernel's order: no BLAS product, whose rounding would depend on
         # the chunk's size (a table must not depend on how the points were split into tasks)
         kx, kt = b.kx, b.kt

@@ -284,10 +284,10 @@ def _fmu_bytes(fmus: Mapping[str, Any], names: Sequence[str]) -> dict[str, bytes
 
 def auto_batch_size(pending: int, workers: int, engine: str = "fmu") -> int:
     """Points per task: about BATCHES_PER_WORKER batches per worker, between 1 and MAX_AUTO_BATCH; for the
-    batch engine two chunks per worker of at most MAX_BATCH_CHUNK points (its cost per step is mostly
-    numpy's per-call overhead, so bigger chunks are faster)."""
+    batch engine one chunk per worker of at most MAX_BATCH_CHUNK points (the wider a chunk, the less
+    numpy's per-call overhead costs per point)."""
     if engine == "batch":
-        return max(1, min(MAX_BATCH_CHUNK, math.ceil(pending / (2 * max(1, workers)))))
+        return max(1, min(MAX_BATCH_CHUNK, math.ceil(pending / max(1, workers))))
     return max(1, min(MAX_AUTO_BATCH, math.ceil(pending / (BATCHES_PER_WORKER * max(1, workers)))))
 
 
