@@ -12,7 +12,9 @@ mismatch per point), the controller is one design. Semantics are those of the FM
 The arithmetic repeats the FMUs' scalar kernels (:func:`ipoc_cosim.plant.rhs_scalar`,
 :func:`ipoc_cosim.pdc.pdc_scalar`) operation by operation on arrays (elementwise numpy operations only,
 so each point's numbers do not depend on the chunk it is in), so the results equal the FMU engine's up to
-the last bits of numpy's sin/cos against libm's (on this machine: bit for bit).
+the last bits of numpy's sin/cos against libm's (on this machine: bit for bit). Every operation writes into
+buffers allocated once per chunk (:class:`_Scratch`; reallocated, smaller, only when points diverge), so
+a step allocates nothing; the cost per point falls with the chunk's width (numpy's per-call overhead).
 
 The outcome columns are those of :func:`ipoc_cosim.sweep.evaluate.classify`, computed on the fly (no
 trajectory is stored): peaks over the finite samples up to and including the first diverged one, a
