@@ -320,7 +320,7 @@ def test_keyboard_interrupt_keeps_rows(fmus, tmp_path, monkeypatch):
         def close(self):
             pass
 
-    monkeypatch.setattr(master_module, "_progress_bar", lambda total, progress, label="": InterruptingBar())
+    monkeypatch.setattr(master_module.Progress, "choose", classmethod(lambda cls, *a, **kw: InterruptingBar()))
     csv_path = tmp_path / "i.partial.csv"  # a stopped run's rows never replace the requested file
     with pytest.raises(CosimInterrupted) as info:
         simulate(closed_loop(fmus), stop_time=3.0, step=1e-3, csv=tmp_path / "i.csv")

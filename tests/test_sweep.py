@@ -15,7 +15,7 @@ import pytest
 from ipoc_cosim.fmu.build import build_all
 from ipoc_cosim.sweep import (COLUMN_NAMES, NUMERIC_COLUMNS, SweepSettings, SweepSpec, local_cluster,
                               read_results, run_sweep)
-from ipoc_cosim.sweep.command import add_parser
+from ipoc_cosim.cli.cmd_sweep import add_parser
 from ipoc_cosim.sweep.evaluate import Job, cache_size, cached_master, fmu_key, run_batch
 from ipoc_cosim.sweep.store import JOURNAL_FILE, SETTINGS_FILE
 

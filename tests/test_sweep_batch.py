@@ -19,7 +19,7 @@ from ipoc_cosim.sweep.batch import simulate
 from ipoc_cosim.sweep.cluster import scheduler_target
 from ipoc_cosim.sweep.evaluate import Job, evaluate_reference
 from ipoc_cosim.sweep.fingerprint import code_hash
-from ipoc_cosim.sweep.progress import Progress
+from ipoc_cosim.progress import Progress
 from ipoc_cosim.sweep.roa import roa_areas, roa_axes
 from ipoc_cosim.sweep.region import certified_region
 
@@ -103,7 +103,7 @@ def test_code_hash_follows_the_files(tmp_path):
     assert same == code_hash(ROOT / "ipoc_cosim")
     (pkg / "cli.py").write_text("# not part of a result\n")
     assert code_hash(pkg) == same
-    for rel in ("pdc.py", "sweep/batch.py", "../fmu_src/ipoc_plant_fmu.py"):
+    for rel in ("pdc.py", "sweep/batch.py", "../fmu_src/python/ipoc_plant_fmu.py"):
         path = (pkg / rel).resolve()
         original = path.read_bytes()
         path.write_bytes(original + b"\n# edited\n")
@@ -124,7 +124,7 @@ def test_progress_lines_off_a_terminal(monkeypatch):
     assert lines[0].startswith("sweep (dask): 10/100 points (10.0 %), ") and "points/s" in lines[0]
     assert lines[-1].startswith("sweep (dask): 100/100 points (100.0 %)") and "left" not in lines[-1]
     # the minute rule: a line after INTERVAL s even without a new tenth
-    from ipoc_cosim.sweep import progress as mod
+    from ipoc_cosim import progress as mod
 
     monkeypatch.setattr(mod, "INTERVAL", 0.0)
     stream = io.StringIO()
@@ -173,7 +173,7 @@ def test_roa_areas_against_counting(designs, tmp_path):
 
 @pytest.mark.slow
 def test_cli_roa_prints_and_stores_the_ratio(tmp_path, capsys):
-    from ipoc_cosim.sweep.command import add_parser
+    from ipoc_cosim.cli.cmd_sweep import add_parser
 
     parser = argparse.ArgumentParser(prog="ipoc-cosim")
     add_parser(parser.add_subparsers(dest="command", required=True))

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ipoc_cosim.fmu_build import build_all
+from ipoc_cosim.fmu.build import build_all
 from ipoc_cosim.paper import paper_designs
 from ipoc_cosim.sweep import NUMERIC_COLUMNS, SweepSettings, SweepSpec, read_results, run_sweep
 from ipoc_cosim.sweep.store import JOURNAL_FILE

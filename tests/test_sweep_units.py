@@ -19,14 +19,15 @@ FIXED = {"x_d0": 0, "dx_d0": 0, "m0": 1.5, "m1": 0.3, "l": 0.3}
 
 # ---- axes and the sample ------------------------------------------------------------------------------
 @pytest.mark.parametrize("text, value", [("0.5", 0.5), ("-pi/3", -math.pi / 3), ("2*pi/3", 2 * math.pi / 3),
-                                         ("1e-3", 1e-3), ("+4 - 1", 3.0)])
+                                         ("1e-3", 1e-3), ("+4", 4.0)])
 def test_parse_number(text, value):
     assert parse_number(text, "--x") == value
 
 
-@pytest.mark.parametrize("text", ["pi**2", "__import__('os')", "inf", "1/0", "", "x", "nan"])
+@pytest.mark.parametrize("text", ["pi**2", "__import__('os')", "inf", "1/0", "", "x", "nan", "4 - 1"])
 def test_parse_number_rejects(text):
-    with pytest.raises(ValueError, match=r"^--x: .* is not a number \(numbers, pi, \+ - \* / are allowed\)$"):
+    # the shared number syntax of every command (ipoc_cosim.numbers): a sign, numbers and pi with * and /
+    with pytest.raises(ValueError, match=r"^--x: .* is not a number \(a number such as 0.5, -1e-3, pi, pi/6 or 2\*pi\)$"):
         parse_number(text, "--x")
 
 
@@ -324,14 +325,15 @@ def test_append_completes_before_a_ctrl_c(tmp_path, monkeypatch):
 def _sweep_parser():
     import argparse
 
-    from ipoc_cosim.sweep.command import add_parser
+    from ipoc_cosim.cli.cmd_sweep import add_parser
 
     sub = argparse.ArgumentParser(prog="ipoc-cosim").add_subparsers(dest="command")
     return add_parser(sub)
 
 
 def test_batch_size_help_comes_from_the_constants(monkeypatch):
-    from ipoc_cosim.sweep import command, runner
+    from ipoc_cosim.cli import cmd_sweep as command
+    from ipoc_cosim.sweep import runner
     from ipoc_cosim.sweep.spec import BATCHES_PER_WORKER, MAX_AUTO_BATCH
 
     assert runner.BATCHES_PER_WORKER == BATCHES_PER_WORKER == 16 and runner.MAX_AUTO_BATCH == MAX_AUTO_BATCH
@@ -346,7 +348,7 @@ def test_batch_size_help_comes_from_the_constants(monkeypatch):
 
 def test_random_sample_takes_the_default_ranges():
     """--random without explicit axes: the default grid's ranges without their N; given axes are kept."""
-    from ipoc_cosim.sweep.command import DEFAULT_AXES, _axis_text
+    from ipoc_cosim.cli.cmd_sweep import DEFAULT_AXES, _axis_text
 
     p = _sweep_parser()
     args = p.parse_args(["--random", "5"])
@@ -466,7 +468,7 @@ def test_starts_on_the_certified_slice_converge(designs, name):
 
 
 def test_certified_lines_count_only_nominal_starts_inside(designs):
-    from ipoc_cosim.sweep.command import certified_lines
+    from ipoc_cosim.cli.cmd_sweep import certified_lines
     from ipoc_cosim.sweep.region import certified_region
 
     d = designs["theorem2"]

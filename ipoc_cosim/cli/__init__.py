@@ -16,8 +16,7 @@ import sys
 import traceback
 from typing import Any, NoReturn, Sequence
 
-from ..sweep import command as cmd_sweep  # moves to cli/cmd_sweep.py once the sweeps branch is merged
-from . import cmd_build, cmd_design, cmd_export_ssp, cmd_plot, cmd_run, cmd_simulate, cmd_validate
+from . import cmd_build, cmd_design, cmd_export_ssp, cmd_plot, cmd_run, cmd_simulate, cmd_sweep, cmd_validate
 from ._args import EXIT_FAILURE, EXIT_USAGE
 
 __all__ = ["build_parser", "main"]

@@ -20,7 +20,6 @@ import contextlib
 import ctypes
 import hashlib
 import os
-import sys
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
 from ctypes import c_double, c_int, c_size_t, c_uint
@@ -32,6 +31,7 @@ from ..atomic import check_output_file
 from ..checks import finite, positive
 from ..errors import RunError
 from ..numbers import show
+from ..progress import Progress
 from ..signals import describe as describe_signal
 from ..signals import sigint_watch
 from .errors import CosimError, CosimInterrupted, SystemSpecError
@@ -366,7 +366,8 @@ class Master:
             log_inputs: extra inputs to log, as "instance.variable".
             columns: log only these outputs/logged inputs ("instance.variable"; "time" always); None: all.
             csv, npz: files to write atomically when the run completes; checked before the run starts.
-            progress: tqdm bar on/off; None = only when stderr is a terminal; progress_label: its label.
+            progress: tqdm bar on/off; None = only when stderr is a terminal (:mod:`ipoc_cosim.progress`);
+            progress_label: its label.
 
         Raises:
             SystemSpecError (an InputError) for invalid arguments, before any FMU call; CosimError when an FMU
@@ -658,7 +659,7 @@ class Master:
     def _advance(self, calls: _Calls, plan: _Plan, recorder: Recorder, n_steps: int, every: int,
                  progress: bool | None, label: str = "co-simulation") -> None:
         """Communication points 0..N: the loop in chunks (progress updates), then the last exchange and row."""
-        bar = _progress_bar(n_steps, progress, label)
+        bar = Progress.choose(progress, n_steps, 0, label, unit="step", lines=False, leave=False)
         try:
             k = 0
             while k < n_steps:
@@ -666,14 +667,12 @@ class Master:
                 _steps(calls, plan.tcur, recorder, self.start_time, self.step, k, k + chunk, every)
                 k += chunk
                 plan.tcur.value = self.start_time + k * self.step  # k steps are done
-                if bar is not None:
-                    bar.update(chunk)
+                bar.update(chunk)
             plan.tcur.value = self.start_time + n_steps * self.step
             _execute(calls.pre, "exchange")
             recorder.append()
         finally:
-            if bar is not None:
-                bar.close()
+            bar.close()
 
     # -- failures -------------------------------------------------------------------
 
@@ -755,16 +754,6 @@ def _steps(calls: _Calls, tcur: c_double, recorder: Recorder, t0: float, h: floa
             status = fn(*args)
             if status > 1:
                 raise _Stop(who, status, "post")
-
-
-def _progress_bar(total: int, progress: bool | None, label: str = "co-simulation") -> Any:
-    if progress is None:
-        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    if not progress:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, unit="step", desc=label, leave=False, mininterval=0.5)
 
 
 # ----------------------------------------------------------------------------------

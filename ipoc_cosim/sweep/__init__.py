@@ -24,7 +24,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-# Names are imported on first use (PEP 562), so that ``ipoc_cosim.sweep.command`` (imported when the CLI
+# Names are imported on first use (PEP 562), so that ``ipoc_cosim.cli.cmd_sweep`` (imported when the CLI
 # builds its parser) does not load the co-simulation master and fmpy.
 _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("PHI_DIVERGED", "STATUSES", "Job", "classify", "clear_cache", "run_batch"), "evaluate"),

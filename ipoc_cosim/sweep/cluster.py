@@ -17,13 +17,14 @@ import importlib.util
 import logging
 import os
 import re
-import signal
 import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
 #: The Dask preload (module name) that makes the local cluster's worker processes ignore SIGINT.
+from ..errors import InputError, RunError
+from ..signals import sigint_ignored
 WORKER_SETUP = "ipoc_cosim.sweep.worker_setup"
 #: Default longest wait (s) for the workers of an existing scheduler (the connection: dask's
 #: ``distributed.comm.timeouts.connect``, 30 s by default, unless ``timeout`` is given).
@@ -34,7 +35,7 @@ _SCHEMES = ("tcp", "tls", "ws", "wss", "inproc", "ucx")
 
 def _positive_int(value: Any, flag: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{flag} must be an integer >= 1, got {value!r}")
+        raise InputError(f"{flag} must be an integer >= 1, got {value!r}")
     return value
 
 
@@ -114,19 +115,12 @@ def _sigint_ignored_while_spawning(n: int, starter: threading.Thread) -> Iterato
     and keep it ignored after the block until ``n`` new child processes exist, ``starter`` has ended, or
     :data:`SPAWN_WAIT` s have passed; then restore the handler. A plain block outside the main thread or
     when SIGINT has no Python handler."""
-    old = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or not callable(old):
-        yield
-        return
     before = _child_pids()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
+    with sigint_ignored() as ignoring:
         yield
         deadline = time.monotonic() + SPAWN_WAIT
-        while starter.is_alive() and len(_child_pids() - before) < n and time.monotonic() < deadline:
+        while ignoring and starter.is_alive() and len(_child_pids() - before) < n and time.monotonic() < deadline:
             time.sleep(0.005)
-    finally:
-        signal.signal(signal.SIGINT, old)
 
 
 def quiet_logging() -> None:
@@ -170,12 +164,12 @@ def scheduler_target(text: "str | os.PathLike[str] | None") -> dict[str, str] | 
         text = str(configured)
     text = os.fspath(text)
     if not isinstance(text, str) or not text.strip():
-        raise ValueError(f"--scheduler: expected tcp://host:port, host:port or a scheduler file, got {text!r}")
+        raise InputError(f"--scheduler: expected tcp://host:port, host:port or a scheduler file, got {text!r}")
     text = text.strip()
     if "://" in text:
         scheme = text.split("://", 1)[0]
         if scheme not in _SCHEMES or not text.split("://", 1)[1]:
-            raise ValueError(f"--scheduler: unknown address {text!r}; expected {', '.join(s + '://' for s in _SCHEMES)}"
+            raise InputError(f"--scheduler: unknown address {text!r}; expected {', '.join(s + '://' for s in _SCHEMES)}"
                              f"host:port, host:port or a scheduler file")
         return {"address": text}
     path = Path(text)
@@ -184,8 +178,8 @@ def scheduler_target(text: "str | os.PathLike[str] | None") -> dict[str, str] | 
     if _HOST_PORT.match(text):
         return {"address": f"tcp://{text}"}
     if path.suffix == ".json" or os.sep in text:
-        raise ValueError(f"--scheduler: scheduler file not found: {path}")
-    raise ValueError(f"--scheduler: expected tcp://host:port, host:port or a scheduler file, got {text!r}")
+        raise InputError(f"--scheduler: scheduler file not found: {path}")
+    raise InputError(f"--scheduler: expected tcp://host:port, host:port or a scheduler file, got {text!r}")
 
 
 def describe_target(target: Mapping[str, str]) -> str:
@@ -213,10 +207,10 @@ def connect(target: Mapping[str, str], *, wait_workers: int | None = None, timeo
             else:
                 client = Client(target["address"], timeout=connect_s)
     except (OSError, TimeoutError) as exc:
-        raise RuntimeError(f"cannot connect to the Dask scheduler {where} within {connect_s:g} s "
+        raise RunError(f"cannot connect to the Dask scheduler {where} within {connect_s:g} s "
                            f"({type(exc).__name__})") from None
     except ValueError as exc:  # an unreadable scheduler file, a malformed address
-        raise ValueError(f"--scheduler: {exc}") from None
+        raise InputError(f"--scheduler: {exc}") from None
     want = wait_workers or 1
     have = len(client.nthreads())
     if have < want:
@@ -226,7 +220,7 @@ def connect(target: Mapping[str, str], *, wait_workers: int | None = None, timeo
         except (TimeoutError, OSError):
             n = len(client.nthreads())
             client.close()
-            raise RuntimeError(f"only {n} of {want} worker(s) joined {where} within {timeout:g} s "
+            raise RunError(f"only {n} of {want} worker(s) joined {where} within {timeout:g} s "
                                f"(--wait-workers, --timeout)") from None
     return client
 
@@ -243,7 +237,7 @@ def check_workers(client: Any, expected: str, version: str) -> dict[str, str | N
     try:
         res = client.run(probe.check_worker, expected, version, on_error="return")
     except Exception as exc:  # noqa: BLE001 — e.g. the scheduler went away meanwhile
-        raise RuntimeError(f"cannot check the Dask workers ({type(exc).__name__}: {exc})") from None
+        raise RunError(f"cannot check the Dask workers ({type(exc).__name__}: {exc})") from None
     for addr, r in res.items():
         if isinstance(r, BaseException):
             text = str(r).strip().splitlines()[0] if str(r).strip() else ""

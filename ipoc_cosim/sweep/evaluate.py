@@ -12,7 +12,7 @@ plant with masses m0, m1 and length l; the controller keeps its design model):
 * **ok**: the run reached ``stop`` without diverging.
 * A Ctrl-C is never a result: :func:`run_batch` raises KeyboardInterrupt, also when the interrupt landed
   in an FMU's Python code (pythonfmu catches it and fails the step with fmi2Fatal; :meth:`Master.run`
-  still reports it as CosimInterrupted, see :mod:`ipoc_cosim.cosim.interrupts`).
+  still reports it as CosimInterrupted, see :func:`ipoc_cosim.signals.sigint_watch`).
 * **stabilised**: ok and ``final_norm`` = max_i |x_i(stop)| <= ``tol`` (SI units).
 * peaks (peak_xd m, peak_u N, peak_phi rad, peak_dphi rad/s) are max |.| over the finite logged samples,
   for a diverged run only up to and including its first diverged sample (what follows depends on where
@@ -54,6 +54,7 @@ import numpy as np
 from ..closed_loop import CONTROLLER, PLANT, closed_loop_system
 from ..cosim import CosimError, CosimInterrupted, Master
 from ..design import Design
+from ..errors import InputError, RunError
 from ..params import STATE_NAMES, Params
 from .spec import AXES, STATUSES, SweepSettings  # noqa: F401 — STATUSES re-exported here
 
@@ -248,7 +249,7 @@ def clear_cache(sweep: str | None = None) -> int:
 atexit.register(clear_cache)
 
 
-class PointError(RuntimeError):
+class PointError(RunError):
     """Evaluating a point raised something other than a CosimError. point: its id (None: the batch failed
     before any point); worker: the Dask worker's address (None: serial)."""
 
@@ -348,7 +349,7 @@ def run_batch(job: Job, ids: Sequence[int], points: np.ndarray, plant_fmu: bytes
     with contextlib.ExitStack() as stack:
         if job.settings.engine == "fmu":
             if plant_fmu is None or controller_fmu is None:
-                raise ValueError("the fmu engine needs the plant and controller FMU bytes")
+                raise InputError("the fmu engine needs the plant and controller FMU bytes")
             try:
                 master = stack.enter_context(leased_master(job, plant_fmu, controller_fmu))
             except Exception as exc:  # noqa: BLE001

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..atomic import atomic_write
 from ..design import Design
+from ..errors import InputError
 from .region import certified_region, ellipse_slice
 from .spec import SweepSettings, SweepSpec
 
@@ -97,11 +98,11 @@ def heatmap(table: Mapping[str, np.ndarray], designs: Mapping[str, Design], path
     from matplotlib.patches import Patch, Rectangle
 
     if color not in ("outcome", "settle_phi", "settle_xd"):
-        raise ValueError(f"--color must be outcome, settle_phi or settle_xd, got {color!r}")
+        raise InputError(f"--color must be outcome, settle_phi or settle_xd, got {color!r}")
     controllers = np.asarray(table["controller"], dtype=object)
     names = [k for k in designs if np.any(controllers == k)]
     if not names:
-        raise ValueError("the results table holds none of the controllers to draw")
+        raise InputError("the results table holds none of the controllers to draw")
     grid = spec.grid if spec is not None else True
     phi_all = np.asarray(table["phi0"], dtype=float)
     dphi_all = np.asarray(table["dphi0"], dtype=float)

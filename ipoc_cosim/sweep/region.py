@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..design import Design
+from ..errors import InputError
 from ..params import Box
 
 #: State index and name of each modelling-box constraint |x[i]| <= bound.
@@ -52,10 +53,10 @@ class CertifiedRegion:
 def _spd(Q: np.ndarray, n: int) -> np.ndarray:
     q = np.asarray(Q, dtype=float)
     if q.shape != (n, n) or not np.all(np.isfinite(q)):
-        raise ValueError(f"Q must be a finite ({n}, {n}) matrix, got shape {q.shape}")
+        raise InputError(f"Q must be a finite ({n}, {n}) matrix, got shape {q.shape}")
     q = 0.5 * (q + q.T)
     if np.linalg.eigvalsh(q)[0] <= 0:
-        raise ValueError("Q is not positive definite")
+        raise InputError("Q is not positive definite")
     return q
 
 
@@ -91,11 +92,11 @@ def ellipse_slice(Q: np.ndarray, n: int = 241, level: float = 1.0) -> np.ndarray
     """Boundary of the slice at x_d = dx_d = 0 of {x^T Q x <= level}, i.e. of
     {[phi, dphi] Q[2:4,2:4] [phi, dphi]^T <= level}: shape (n, 2) (rad, rad/s), closed (first = last)."""
     if not (math.isfinite(level) and level > 0):
-        raise ValueError(f"level must be a finite number > 0, got {level!r}")
+        raise InputError(f"level must be a finite number > 0, got {level!r}")
     try:
         q = _spd(np.asarray(Q, dtype=float)[2:4, 2:4], 2)
     except ValueError:
-        raise ValueError("Q[2:4, 2:4] is not positive definite") from None
+        raise InputError("Q[2:4, 2:4] is not positive definite") from None
     w, v = np.linalg.eigh(q)
     theta = np.linspace(0.0, 2.0 * math.pi, n)
     return (v @ np.diag(np.sqrt(level / w)) @ np.vstack([np.cos(theta), np.sin(theta)])).T

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..atomic import atomic_write_text
 from ..design import Design
+from ..errors import InputError
 from .region import certified_region
 from .spec import AXES, SweepSpec
 
@@ -55,7 +56,7 @@ def roa_axes(designs: Mapping[str, Design], size: int = ROA_SIZE) -> dict[str, s
     """The ``--roa`` preset's (phi0, dphi0) axes: |phi0| <= 1.5 rad and |dphi0| <= 2 * the largest box
     dphi_max, ``size`` values each (the modelling box and the certified slices lie inside)."""
     if isinstance(size, bool) or not isinstance(size, int) or size < 2:
-        raise ValueError(f"--roa-size must be an integer >= 2, got {size!r}")
+        raise InputError(f"--roa-size must be an integer >= 2, got {size!r}")
     d = 2.0 * max(float(x.box.dphi_max) for x in designs.values())
     return {"phi0": f"-1.5:1.5:{size}", "dphi0": f"{-d!r}:{d!r}:{size}"}
 
@@ -64,19 +65,19 @@ def roa_areas(spec: SweepSpec, designs: Mapping[str, Design], rows: Sequence[Map
     """The areas per controller (see the module docstring). Raises ValueError unless ``spec`` is a grid
     over phi0 and dphi0 (>= 2 values each) with x_d0 = dx_d0 = 0 and one value for m0, m1, l."""
     if not spec.grid:
-        raise ValueError("--roa needs a grid, not --random")
+        raise InputError("--roa needs a grid, not --random")
     phi = np.asarray(spec.axes["phi0"].values)
     dphi = np.asarray(spec.axes["dphi0"].values)
     if len(phi) < 2 or len(dphi) < 2:
-        raise ValueError("--roa needs at least 2 values of phi0 and of dphi0")
+        raise InputError("--roa needs at least 2 values of phi0 and of dphi0")
     for a in AXES[2:]:
         if len(spec.axes[a].values) != 1:
-            raise ValueError(f"--roa maps (phi0, dphi0): --{a.replace('_', '-')} must be a single value")
+            raise InputError(f"--roa maps (phi0, dphi0): --{a.replace('_', '-')} must be a single value")
     if spec.axes["x_d0"].values[0] != 0.0 or spec.axes["dx_d0"].values[0] != 0.0:
-        raise ValueError("--roa maps the slice x_d0 = dx_d0 = 0 (where the certified set is drawn)")
+        raise InputError("--roa maps the slice x_d0 = dx_d0 = 0 (where the certified set is drawn)")
     spacing = [np.diff(v) for v in (phi, dphi)]
     if any(not np.allclose(s, s[0], rtol=1e-9, atol=0) for s in spacing):
-        raise ValueError("--roa needs evenly spaced phi0 and dphi0 values ('LO:HI:N')")
+        raise InputError("--roa needs evenly spaced phi0 and dphi0 values ('LO:HI:N')")
     cell = float(spacing[0][0] * spacing[1][0])
     out = []
     for name, design in designs.items():

@@ -50,11 +50,12 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ..design import Design
+from ..progress import Progress
+from ..errors import InputError, RunError
 from .cluster import (check_workers, connect, dashboard_line, default_workers, describe_target, local_cluster,
                       quiet_distributed, quiet_logging, scheduler_target)
 from .evaluate import Job, PointError, clear_cache, describe, error_row, fmu_key, run_batch
 from .fingerprint import code_fingerprint, package_version
-from .progress import Progress
 from .spec import AXES, BATCHES_PER_WORKER, MAX_AUTO_BATCH, MAX_POINTS, SweepSettings, SweepSpec
 from .store import FIGURE_FILE, COLUMN_NAMES, Store, columns
 
@@ -97,25 +98,25 @@ class Execution:
     def check(self) -> None:
         """Raise a one-line ValueError for contradicting or invalid options."""
         if self.serial and (self.scheduler is not None or self.client is not None):
-            raise ValueError("--serial and --scheduler exclude each other")
+            raise InputError("--serial and --scheduler exclude each other")
         if self.scheduler is not None and self.client is not None:
-            raise ValueError("give a scheduler address or a client, not both")
+            raise InputError("give a scheduler address or a client, not both")
         if self.workers is not None:
             _positive_int(self.workers, "--workers")
             if self.serial or self.scheduler is not None or self.client is not None:
-                raise ValueError("--workers sets the size of the local cluster; it does not combine with --serial "
+                raise InputError("--workers sets the size of the local cluster; it does not combine with --serial "
                                  "or --scheduler")
         for value, flag in ((self.batch_size, "--batch-size"), (self.limit, "--limit"),
                             (self.wait_workers, "--wait-workers")):
             if value is not None:
                 _positive_int(value, flag)
         if self.wait_workers is not None and (self.serial or self.workers is not None):
-            raise ValueError("--wait-workers waits for the workers of an existing scheduler (--scheduler)")
+            raise InputError("--wait-workers waits for the workers of an existing scheduler (--scheduler)")
         if isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0:
-            raise ValueError(f"--retries must be an integer >= 0, got {self.retries!r}")
+            raise InputError(f"--retries must be an integer >= 0, got {self.retries!r}")
         if self.timeout is not None and (isinstance(self.timeout, bool) or not isinstance(self.timeout, (int, float))
                                          or not math.isfinite(self.timeout) or self.timeout <= 0):
-            raise ValueError(f"--timeout must be a number of seconds > 0, got {self.timeout!r}")
+            raise InputError(f"--timeout must be a number of seconds > 0, got {self.timeout!r}")
         if self.scheduler is not None:
             scheduler_target(self.scheduler)
 
@@ -126,7 +127,7 @@ class Execution:
             print(line, file=sys.stderr, flush=True)
 
 
-class SchedulerLost(RuntimeError):
+class SchedulerLost(RunError):
     """The Dask scheduler went away during a sweep; every finished point is stored (``report``)."""
 
     def __init__(self, where: str, report: "SweepReport") -> None:
@@ -251,18 +252,18 @@ def sweep_key(spec: SweepSpec, settings: SweepSettings, designs: Mapping[str, De
 # ---- checks -----------------------------------------------------------------------------------------
 def _positive_int(value: Any, flag: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{flag} must be an integer >= 1, got {value!r}")
+        raise InputError(f"{flag} must be an integer >= 1, got {value!r}")
     return value
 
 
 def _check_designs(designs: Mapping[str, Design]) -> dict[str, Design]:
     if not isinstance(designs, Mapping) or not designs:
-        raise ValueError("--controllers: at least one controller design is needed")
+        raise InputError("--controllers: at least one controller design is needed")
     for name, d in designs.items():
         if not isinstance(name, str) or not _NAME.match(name):
-            raise ValueError(f"--controllers: controller names use letters, digits, '_' or '-', got {name!r}")
+            raise InputError(f"--controllers: controller names use letters, digits, '_' or '-', got {name!r}")
         if not isinstance(d, Design):
-            raise ValueError(f"--controllers: {name!r} is not a Design")
+            raise InputError(f"--controllers: {name!r} is not a Design")
     return dict(designs)
 
 
@@ -270,14 +271,14 @@ def _fmu_bytes(fmus: Mapping[str, Any], names: Sequence[str]) -> dict[str, bytes
     out: dict[str, bytes] = {}
     for key in ("plant", *names):
         if key not in fmus:
-            raise ValueError(f"no FMU given for {key!r}; FMUs: {', '.join(fmus) or 'none'}")
+            raise InputError(f"no FMU given for {key!r}; FMUs: {', '.join(fmus) or 'none'}")
         src = fmus[key]
         if isinstance(src, (bytes, bytearray, memoryview)):
             out[key] = bytes(src)
         else:
             path = Path(src)
             if not path.is_file():
-                raise ValueError(f"FMU for {key!r} not found: {path}")
+                raise InputError(f"FMU for {key!r} not found: {path}")
             out[key] = path.read_bytes()
     return out
 
@@ -328,19 +329,19 @@ def run_sweep(spec: SweepSpec, designs: Mapping[str, Design], out_dir: "str | os
     ex = dataclasses.replace(execution or Execution(), **options)
     settings = settings if settings is not None else SweepSettings()
     if not isinstance(spec, SweepSpec):
-        raise ValueError("spec must be a SweepSpec")
+        raise InputError("spec must be a SweepSpec")
     if not isinstance(settings, SweepSettings):
-        raise ValueError("settings must be a SweepSettings")
+        raise InputError("settings must be a SweepSettings")
     designs = _check_designs(designs)
     spec.check(settings.track_limit)
     ex.check()
     if color not in ("outcome", "settle_phi", "settle_xd"):
-        raise ValueError(f"--color must be outcome, settle_phi or settle_xd, got {color!r}")
+        raise InputError(f"--color must be outcome, settle_phi or settle_xd, got {color!r}")
     names = list(designs)
     n = spec.size
     n_points = n * len(names)
     if n_points > MAX_POINTS:
-        raise ValueError(f"the sweep has {n_points} points ({n} x {len(names)} controllers); at most {MAX_POINTS}")
+        raise InputError(f"the sweep has {n_points} points ({n} x {len(names)} controllers); at most {MAX_POINTS}")
     points = spec.points()
 
     info = {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "n_points": n_points, "points_per_controller": n,
@@ -452,7 +453,7 @@ def _check_journal(store: Store, points: np.ndarray, names: Sequence[str]) -> No
         ok = 0 <= pid < n * len(names) and row["controller"] == names[c] and all(
             row[a] == float(points[i, k]) for k, a in enumerate(AXES))
         if not ok:
-            raise ValueError(f"{store.journal_path} holds point {pid} that does not match these settings; "
+            raise InputError(f"{store.journal_path} holds point {pid} that does not match these settings; "
                              f"rerun with --fresh to start over")
 
 
@@ -534,7 +535,7 @@ def _run_dask(run: _Run) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError:
-        raise RuntimeError("Dask is not installed (pip install 'dask[distributed]'); use --serial") from None
+        raise RunError("Dask is not installed (pip install 'dask[distributed]'); use --serial") from None
     import cloudpickle
 
     from . import probe
@@ -578,7 +579,7 @@ def _run_dask(run: _Run) -> None:
                 ex.say(f"worker {addr} refused: {why}")
         if not good:
             first = next(iter(report.refused.items()), None)
-            raise RuntimeError(f"no Dask worker at {where} can run this sweep" +
+            raise RunError(f"no Dask worker at {where} can run this sweep" +
                                (f": worker {first[0]} {first[1]}" if first else " (no workers)"))
         engine = next(iter(run.jobs.values())).settings.engine
         size = ex.batch_size or auto_batch_size(len(run.pending), len(good), engine)
@@ -678,7 +679,7 @@ def _collect(run: _Run, fut: Any, c: int, ids: list[int], refusals: int, client:
             ex.say(f"worker {addr} refused: {payload}")
         good.discard(addr)
         if refusals + 1 > 2 * len(report.refused) + len(good) + 3:
-            raise RuntimeError(f"no Dask worker can run this sweep: worker {addr} {payload}")
+            raise RunError(f"no Dask worker can run this sweep: worker {addr} {payload}")
         submit(c, ids, refusals + 1)
         return
     if fut.status == "error":

@@ -29,14 +29,15 @@ is run on the same points.
 """
 from __future__ import annotations
 
-import ast
 import math
-import operator
 from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
+from .. import numbers
+from ..checks import finite, positive
+from ..errors import InputError
 AXES: tuple[str, ...] = ("phi0", "dphi0", "x_d0", "dx_d0", "m0", "m1", "l")
 UNITS: dict[str, str] = {"phi0": "rad", "dphi0": "rad/s", "x_d0": "m", "dx_d0": "m/s", "m0": "kg", "m1": "kg",
                          "l": "m"}
@@ -55,35 +56,12 @@ _PARAM_MAX = 1000.0  # m0, m1 (kg), l (m)
 
 
 # ---- numbers ----------------------------------------------------------------------------------------
-_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
-
-
 def parse_number(text: str, what: str) -> float:
-    """A finite number from text that may use ``pi`` with + - * / (e.g. ``"-pi/3"``)."""
-    src = text.strip()
+    """A finite number in the shared syntax of every command (:mod:`ipoc_cosim.numbers`: ``-pi/3``, ``2*pi``)."""
     try:
-        return _finite(_eval(ast.parse(src, mode="eval").body), what)
-    except (SyntaxError, ValueError, TypeError, ZeroDivisionError):
-        raise ValueError(f"{what}: {text!r} is not a number (numbers, pi, + - * / are allowed)") from None
-
-
-def _eval(node: ast.AST) -> float:
-    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
-        return float(node.value)
-    if isinstance(node, ast.Name) and node.id == "pi":
-        return math.pi
-    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-        v = _eval(node.operand)
-        return -v if isinstance(node.op, ast.USub) else v
-    if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
-        return _OPS[type(node.op)](_eval(node.left), _eval(node.right))
-    raise ValueError("not a number")
-
-
-def _finite(v: float, what: str) -> float:
-    if not math.isfinite(v):
-        raise ValueError(f"{what} must be finite")
-    return float(v)
+        return numbers.parse_number(text, what)
+    except ValueError:
+        raise InputError(f"{what}: {text!r} is not a number ({numbers.SYNTAX})") from None
 
 
 # ---- axes -------------------------------------------------------------------------------------------
@@ -110,38 +88,38 @@ class Axis:
 def parse_axis(name: str, text: "str | float", random: bool = False) -> Axis:
     """An axis from its text form (see the module docstring); ``random`` selects the random-sample rules."""
     if name not in AXES:
-        raise ValueError(f"unknown sweep axis {name!r}; axes: {', '.join(AXES)}")
+        raise InputError(f"unknown sweep axis {name!r}; axes: {', '.join(AXES)}")
     what = f"--{name.replace('_', '-')}"
     if isinstance(text, (int, float)) and not isinstance(text, bool):
-        return Axis(name, (_finite(float(text), what),))
+        return Axis(name, (finite(float(text), what),))
     if not isinstance(text, str) or not text.strip():
-        raise ValueError(f"{what}: expected a value, a list 'a,b,c' or a range 'LO:HI:N', got {text!r}")
+        raise InputError(f"{what}: expected a value, a list 'a,b,c' or a range 'LO:HI:N', got {text!r}")
     if ":" in text:
         parts = text.split(":")
         if random:
             if len(parts) != 2:
-                raise ValueError(f"{what}: a random sample takes a range 'LO:HI' (uniform), got {text!r}")
+                raise InputError(f"{what}: a random sample takes a range 'LO:HI' (uniform), got {text!r}")
             lo, hi = (parse_number(p, what) for p in parts)
             if not lo < hi:
-                raise ValueError(f"{what}: the range 'LO:HI' needs LO < HI, got {text!r}")
+                raise InputError(f"{what}: the range 'LO:HI' needs LO < HI, got {text!r}")
             return Axis(name, (), lo, hi)
         if len(parts) != 3:
-            raise ValueError(f"{what}: a grid range is 'LO:HI:N' (N values, ends included), got {text!r}")
+            raise InputError(f"{what}: a grid range is 'LO:HI:N' (N values, ends included), got {text!r}")
         lo, hi = parse_number(parts[0], what), parse_number(parts[1], what)
         try:
             n = int(parts[2])
         except ValueError:
-            raise ValueError(f"{what}: N in 'LO:HI:N' must be an integer >= 1, got {parts[2]!r}") from None
+            raise InputError(f"{what}: N in 'LO:HI:N' must be an integer >= 1, got {parts[2]!r}") from None
         if n < 1:
-            raise ValueError(f"{what}: N in 'LO:HI:N' must be an integer >= 1, got {n}")
+            raise InputError(f"{what}: N in 'LO:HI:N' must be an integer >= 1, got {n}")
         if n > 1 and not lo < hi:
-            raise ValueError(f"{what}: the range 'LO:HI:N' needs LO < HI, got {text!r}")
+            raise InputError(f"{what}: the range 'LO:HI:N' needs LO < HI, got {text!r}")
         return Axis(name, tuple(float(v) for v in np.linspace(lo, hi, n)) if n > 1 else (lo,))
     values = tuple(parse_number(p, what) for p in text.split(",") if p.strip())
     if random and len(values) != 1:
-        raise ValueError(f"{what}: a random sample takes one fixed value or a range 'LO:HI', got {text!r}")
+        raise InputError(f"{what}: a random sample takes one fixed value or a range 'LO:HI', got {text!r}")
     if len(set(values)) != len(values):
-        raise ValueError(f"{what}: the list {text!r} repeats a value")
+        raise InputError(f"{what}: the list {text!r} repeats a value")
     return Axis(name, values)
 
 
@@ -171,35 +149,35 @@ class SweepSpec:
     def __post_init__(self) -> None:
         missing = [a for a in AXES if a not in self.axes]
         if missing:
-            raise ValueError(f"sweep axes missing: {', '.join(missing)}")
+            raise InputError(f"sweep axes missing: {', '.join(missing)}")
         extra = [a for a in self.axes if a not in AXES]
         if extra:
-            raise ValueError(f"unknown sweep axis {extra[0]!r}; axes: {', '.join(AXES)}")
+            raise InputError(f"unknown sweep axis {extra[0]!r}; axes: {', '.join(AXES)}")
         if self.samples is not None:
             if isinstance(self.samples, bool) or not isinstance(self.samples, int) or not 1 <= self.samples <= MAX_POINTS:
-                raise ValueError(f"--random: the number of samples must be an integer in [1, {MAX_POINTS}], "
+                raise InputError(f"--random: the number of samples must be an integer in [1, {MAX_POINTS}], "
                                  f"got {self.samples!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"--seed must be an integer >= 0, got {self.seed!r}")
+            raise InputError(f"--seed must be an integer >= 0, got {self.seed!r}")
         for name in AXES:
             axis = self.axes[name]
             if axis.uniform and self.samples is None:
-                raise ValueError(f"--{name.replace('_', '-')}: a uniform range 'LO:HI' needs --random N; "
+                raise InputError(f"--{name.replace('_', '-')}: a uniform range 'LO:HI' needs --random N; "
                                  f"a grid takes 'LO:HI:N'")
             if not axis.uniform and not axis.values:
-                raise ValueError(f"--{name.replace('_', '-')}: no values")
+                raise InputError(f"--{name.replace('_', '-')}: no values")
             if self.samples is not None and not axis.uniform and len(axis.values) != 1:
-                raise ValueError(f"--{name.replace('_', '-')}: a random sample takes one fixed value or 'LO:HI'")
+                raise InputError(f"--{name.replace('_', '-')}: a random sample takes one fixed value or 'LO:HI'")
         object.__setattr__(self, "axes", {a: self.axes[a] for a in AXES})
         if self.size > MAX_POINTS:
-            raise ValueError(f"the grid has {self.size} points; at most {MAX_POINTS} are allowed")
+            raise InputError(f"the grid has {self.size} points; at most {MAX_POINTS} are allowed")
 
     @classmethod
     def from_text(cls, texts: Mapping[str, "str | float"], samples: int | None = None, seed: int = 0) -> SweepSpec:
         """Parse every axis from text (see the module docstring); ``texts`` must give all of :data:`AXES`."""
         missing = [a for a in AXES if a not in texts]
         if missing:
-            raise ValueError(f"sweep axes missing: {', '.join(missing)}")
+            raise InputError(f"sweep axes missing: {', '.join(missing)}")
         return cls({a: parse_axis(a, texts[a], samples is not None) for a in AXES}, samples, seed)
 
     @property
@@ -237,7 +215,7 @@ class SweepSpec:
             ends = (axis.low, axis.high) if axis.uniform else axis.values
             for v in ends:
                 if not ok(v):
-                    raise ValueError(f"--{a.replace('_', '-')}: {v:.6g} is outside the allowed range {desc}")
+                    raise InputError(f"--{a.replace('_', '-')}: {v:.6g} is outside the allowed range {desc}")
 
     def to_dict(self) -> dict[str, Any]:
         return {"mode": "grid" if self.grid else "random", "samples": self.samples, "seed": self.seed,
@@ -271,26 +249,23 @@ class SweepSettings:
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
-            raise ValueError(f"--engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
+            raise InputError(f"--engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
         if self.algorithm not in ALGORITHMS:
-            raise ValueError(f"--algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
+            raise InputError(f"--algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
         for name, flag in (("stop", "--stop"), ("step", "--step"), ("tol", "--tol"),
                            ("track_limit", "--track-limit"), ("g", "--g"), ("h_max", "--h-max")):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"{flag} must be a finite number > 0, got {v!r}")
-            object.__setattr__(self, name, float(v))
+            object.__setattr__(self, name, positive(getattr(self, name), flag))
         if isinstance(self.band, bool) or not isinstance(self.band, (int, float)) or not 0 < self.band < 1:
-            raise ValueError(f"--band must be in (0, 1), got {self.band!r}")
+            raise InputError(f"--band must be in (0, 1), got {self.band!r}")
         object.__setattr__(self, "band", float(self.band))
         if self.step > self.stop:
-            raise ValueError(f"--step ({self.step:g} s) must not exceed --stop ({self.stop:g} s)")
+            raise InputError(f"--step ({self.step:g} s) must not exceed --stop ({self.stop:g} s)")
         ratio = self.stop / self.step
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
-            raise ValueError(f"--step {self.step:g} s does not divide --stop {self.stop:g} s "
+            raise InputError(f"--step {self.step:g} s does not divide --stop {self.stop:g} s "
                              f"({ratio:.6g} steps); choose a step giving a whole number of steps")
         if round(ratio) > 100_000_000:
-            raise ValueError(f"--stop/--step gives {round(ratio)} steps per point; at most 1e8 are allowed")
+            raise InputError(f"--stop/--step gives {round(ratio)} steps per point; at most 1e8 are allowed")
 
     @property
     def steps(self) -> int:

@@ -20,21 +20,20 @@ round trip, ``inf``/``nan`` included), booleans ``True``/``False``.
 """
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import json
 import math
 import os
-import signal
-import threading
 import zlib
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
 from ..atomic import atomic_write, atomic_write_text
+from ..errors import InputError
+from ..signals import sigint_deferred
 from .spec import AXES, STATUSES
 
 FORMAT = "ipoc-cosim-sweep/2"
@@ -80,7 +79,7 @@ def _parse(kind: str, text: str) -> Any:
         return float(text)
     if kind == "bool":
         if text not in ("True", "False"):
-            raise ValueError(f"not a boolean: {text!r}")
+            raise InputError(f"not a boolean: {text!r}")
         return text == "True"
     if kind == "int":
         return int(text)
@@ -101,14 +100,14 @@ def format_row(row: Mapping[str, Any]) -> list[str]:
     """A result row (column → value) as CSV fields; every column of :data:`COLUMNS` is required."""
     missing = [n for n in COLUMN_NAMES if n not in row]
     if missing:
-        raise ValueError(f"result row lacks the column(s) {', '.join(missing)}")
+        raise InputError(f"result row lacks the column(s) {', '.join(missing)}")
     return [_format(kind, row[name]) for name, kind in COLUMNS]
 
 
 def parse_row(fields: Sequence[str]) -> dict[str, Any]:
     """CSV fields (in :data:`COLUMNS` order) → a result row."""
     if len(fields) != len(COLUMNS):
-        raise ValueError(f"expected {len(COLUMNS)} fields, got {len(fields)}")
+        raise InputError(f"expected {len(COLUMNS)} fields, got {len(fields)}")
     return {name: _parse(kind, text) for (name, kind), text in zip(COLUMNS, fields)}
 
 
@@ -134,12 +133,12 @@ def read_results(path: "str | os.PathLike[str]") -> dict[str, np.ndarray]:
     """Read ``sweep_results.csv`` → column name → array (see :func:`columns`)."""
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"sweep results not found: {path}")
+        raise InputError(f"sweep results not found: {path}")
     with path.open(newline="", encoding="utf-8") as f:
         reader = csv.reader(f)
         header = next(reader, None)
         if header is None or tuple(header) != COLUMN_NAMES:
-            raise ValueError(f"{path} is not a sweep results table (unexpected header)")
+            raise InputError(f"{path} is not a sweep results table (unexpected header)")
         return columns(parse_row(fields) for fields in reader)
 
 
@@ -167,7 +166,7 @@ def read_parquet_settings(path: "str | os.PathLike[str]") -> dict[str, Any]:
 
     meta = pq.read_schema(path).metadata or {}
     if PARQUET_SETTINGS_KEY not in meta:
-        raise ValueError(f"{path} holds no sweep settings (schema metadata {PARQUET_SETTINGS_KEY.decode()!r})")
+        raise InputError(f"{path} holds no sweep settings (schema metadata {PARQUET_SETTINGS_KEY.decode()!r})")
     return json.loads(meta[PARQUET_SETTINGS_KEY].decode("utf-8"))
 
 
@@ -194,25 +193,6 @@ def _valid(row: Mapping[str, Any]) -> bool:
 
 
 # ---- the store --------------------------------------------------------------------------------------
-@contextlib.contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Hold a SIGINT (Ctrl-C) that arrives while the block runs and deliver it to the previous handler
-    when the block ends. Only in the main thread and when a Python handler is installed (otherwise a
-    plain block)."""
-    old = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or not callable(old):
-        yield
-        return
-    held: list[tuple[int, Any]] = []
-    signal.signal(signal.SIGINT, lambda signum, frame: held.append((signum, frame)))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
-        if held:
-            old(*held[0])
-
-
 def _lock(path: Path) -> Any:
     """An exclusive, non-blocking lock on ``path`` (POSIX flock; none elsewhere), held until closed."""
     try:
@@ -224,7 +204,7 @@ def _lock(path: Path) -> Any:
         fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         handle.close()
-        raise ValueError(f"another sweep is running in {path.parent} (it holds {path.name})") from None
+        raise InputError(f"another sweep is running in {path.parent} (it holds {path.name})") from None
     return handle
 
 
@@ -249,7 +229,7 @@ class Store:
                  info: Mapping[str, Any] | None = None, fresh: bool = False) -> None:
         self.out = Path(out_dir)
         if self.out.exists() and not self.out.is_dir():
-            raise ValueError(f"--out {self.out} exists and is not a folder")
+            raise InputError(f"--out {self.out} exists and is not a folder")
         self.out.mkdir(parents=True, exist_ok=True)
         self.key = _normalise(dict(key))
         self.dropped = 0
@@ -296,18 +276,18 @@ class Store:
             try:
                 saved = json.loads(path.read_text(encoding="utf-8"))
             except (OSError, json.JSONDecodeError) as exc:
-                raise ValueError(f"{path} is unreadable ({exc}); rerun with --fresh to start over") from None
+                raise InputError(f"{path} is unreadable ({exc}); rerun with --fresh to start over") from None
             if not isinstance(saved, dict) or saved.get("format") != FORMAT or "key" not in saved:
-                raise ValueError(f"{path} is not a {FORMAT} settings file; rerun with --fresh to start over")
+                raise InputError(f"{path} is not a {FORMAT} settings file; rerun with --fresh to start over")
             diffs = _differences(saved["key"], self.key)
             if diffs:
                 shown = ", ".join(diffs[:5]) + (f" and {len(diffs) - 5} more" if len(diffs) > 5 else "")
-                raise ValueError(f"{self.out} holds a sweep with different settings ({shown}); rerun with "
+                raise InputError(f"{self.out} holds a sweep with different settings ({shown}); rerun with "
                                  f"--fresh to discard it, or choose another --out")
             self.settings = saved
             return
         if self.journal_path.exists():
-            raise ValueError(f"{self.journal_path} exists without {SETTINGS_FILE}; rerun with --fresh to start over")
+            raise InputError(f"{self.journal_path} exists without {SETTINGS_FILE}; rerun with --fresh to start over")
         doc = {"format": FORMAT, "key": self.key, "info": _normalise(dict(info))}
         atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
         self.settings = doc
@@ -322,7 +302,7 @@ class Store:
         complete, _, tail = text.rpartition("\n")  # tail: a last line without its newline (a torn write)
         lines = complete.split("\n") if "\n" in text else []
         if not lines or lines[0] + "\n" != header:
-            raise ValueError(f"{path} does not hold this program's result columns; rerun with --fresh to start over")
+            raise InputError(f"{path} does not hold this program's result columns; rerun with --fresh to start over")
         good = [header]
         for line in lines[1:]:
             row = self._parse_line(line)
@@ -356,7 +336,7 @@ class Store:
         if not rows:
             return
         data = "".join(_checked(_csv_line(format_row(r))) for r in rows).encode("utf-8")
-        with _sigint_deferred():
+        with sigint_deferred():
             fd = os.open(self.journal_path, os.O_WRONLY | os.O_APPEND)
             try:
                 view = memoryview(data)

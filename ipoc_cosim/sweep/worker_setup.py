@@ -9,18 +9,9 @@ dies). Kept free of heavy imports; Dask imports it by name (``preload=[__name__]
 """
 from __future__ import annotations
 
-import signal
-import threading
 from typing import Any
 
-
-def ignore_sigint() -> bool:
-    """Set SIGINT to SIG_IGN in this process; False (nothing done) outside the main thread, where Python
-    cannot change signal handlers."""
-    if threading.current_thread() is not threading.main_thread():
-        return False
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    return True
+from ..signals import ignore_sigint
 
 
 def dask_setup(worker: Any) -> None:

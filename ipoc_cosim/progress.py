@@ -1,7 +1,9 @@
-"""Progress of a sweep on stderr: a tqdm bar on a terminal, plain lines otherwise (batch jobs, logs).
+"""The progress policy, in one place: a tqdm bar on a terminal; off a terminal plain lines (a sweep: batch
+jobs, logs) or nothing (one co-simulation, whose command prints its own phase lines).
 
-Off a terminal a line is printed when the count passes the next tenth of the sweep or :data:`INTERVAL` s
-after the previous line, whichever comes first, and once at the end:
+``progress`` arguments everywhere mean: None — decide by whether stderr is a terminal; True — a bar;
+False — nothing. Off a terminal a line is printed when the count passes the next tenth of the total or
+:data:`INTERVAL` s after the previous line, whichever comes first, and once at the end:
 ``sweep: 340/1000 points (34.0 %), 12.3 points/s, about 54 s left``.
 """
 from __future__ import annotations
@@ -11,15 +13,18 @@ import sys
 import time
 from typing import Any, TextIO
 
+__all__ = ["INTERVAL", "Progress"]
+
 #: Longest time (s) between two progress lines off a terminal.
 INTERVAL = 60.0
 
 
 class Progress:
-    """Counts finished points; ``mode``: "bar", "lines" or "off"."""
+    """Counts finished units (``unit``: "point", "step"); ``mode``: "bar", "lines" or "off"."""
 
-    def __init__(self, mode: str, total: int, initial: int, label: str, stream: TextIO | None = None) -> None:
-        self.mode, self.total, self.done, self.label = mode, total, initial, label
+    def __init__(self, mode: str, total: int, initial: int, label: str, stream: TextIO | None = None, *,
+                 unit: str = "point", leave: bool = True) -> None:
+        self.mode, self.total, self.done, self.label, self.unit = mode, total, initial, label, unit
         self.stream = stream if stream is not None else sys.stderr
         self._start_done, self._t0 = initial, time.monotonic()
         self._last_t, self._next_tenth = self._t0, self._tenth_after(initial)
@@ -27,16 +32,19 @@ class Progress:
         if mode == "bar":
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, initial=initial, unit="point", desc=label, file=self.stream,
-                             smoothing=0.1, mininterval=0.5)
+            self._bar = tqdm(total=total, initial=initial, unit=unit, desc=label, file=self.stream,
+                             smoothing=0.1, mininterval=0.5, leave=leave)
 
     @classmethod
-    def choose(cls, progress: bool | None, total: int, initial: int, label: str) -> "Progress":
-        """progress None: a bar on a terminal, lines otherwise; True: a bar; False: nothing."""
+    def choose(cls, progress: bool | None, total: int, initial: int, label: str, *, unit: str = "point",
+               lines: bool = True, leave: bool = True) -> "Progress":
+        """progress None: a bar on a terminal, otherwise lines (``lines``) or nothing; True: a bar; False:
+        nothing."""
         if progress is False:
-            return cls("off", total, initial, label)
+            return cls("off", total, initial, label, unit=unit)
         tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
-        return cls("bar" if (progress or tty) else "lines", total, initial, label)
+        mode = "bar" if (progress or tty) else ("lines" if lines else "off")
+        return cls(mode, total, initial, label, unit=unit, leave=leave)
 
     def _tenth_after(self, n: int) -> int:
         step = max(1, math.ceil(self.total / 10))
@@ -48,7 +56,7 @@ class Progress:
         left = (self.total - self.done) / rate if rate > 0 else math.nan
         eta = f", about {left:.0f} s left" if math.isfinite(left) and self.done < self.total else ""
         pct = 100.0 * self.done / self.total if self.total else 100.0
-        return f"{self.label}: {self.done}/{self.total} points ({pct:.1f} %), {rate:.3g} points/s{eta}"
+        return f"{self.label}: {self.done}/{self.total} {self.unit}s ({pct:.1f} %), {rate:.3g} {self.unit}s/s{eta}"
 
     def update(self, n: int) -> None:
         self.done += n

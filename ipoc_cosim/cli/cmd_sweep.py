@@ -1,5 +1,5 @@
-"""The ``ipoc-cosim sweep`` subcommand: :func:`add_parser` adds it to an argparse subparsers object,
-:func:`cmd_sweep` runs it (bad input raises a one-line ValueError; the CLI maps it to exit code 2)."""
+"""``ipoc-cosim sweep``: :func:`add_parser` adds it to the CLI's sub-parsers, :func:`cmd_sweep` runs it (bad input
+raises a one-line UsageError, exit code 2; the sweep itself lives in :mod:`ipoc_cosim.sweep`)."""
 from __future__ import annotations
 
 import argparse
@@ -9,13 +9,12 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import check_output_dir
-from .spec import ALGORITHMS, BATCHES_PER_WORKER, ENGINES, MAX_AUTO_BATCH
+from ._args import EXIT_SIGINT, UsageError, number
+from ..sweep.spec import ALGORITHMS, BATCHES_PER_WORKER, ENGINES, MAX_AUTO_BATCH
 
 #: Axes of the default grid (the modelling box); with --random an axis not given takes its range without N.
 DEFAULT_AXES: dict[str, str] = {"phi0": "-pi/3:pi/3:15", "dphi0": "-6:6:15", "x_d0": "0", "dx_d0": "0"}
 PAPER_CONTROLLERS = ("theorem1", "theorem2", "lqr")
-#: Exit code after Ctrl-C (as ``ipoc_cosim.cli``).
-EXIT_INTERRUPTED = 130
 
 _EPILOG = """\
 axes: a value '0.3', a list '0.8,1.0,1.2', a grid range 'LO:HI:N' (N values, ends included) or, with
@@ -69,11 +68,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="fmu: co-simulate the FMUs (default); reference: the sampled-data reference, point by point; "
                         "batch: the same loop vectorised over many points at once (default with --roa)")
     r.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
-    r.add_argument("--stop", type=float, default=10.0, help="horizon per point (s), default 10")
-    r.add_argument("--step", type=float, default=1e-3, help="communication step (s), default 1e-3")
-    r.add_argument("--tol", type=float, default=0.05, help="stabilised: max|x(stop)| <= tol (default 0.05)")
-    r.add_argument("--track-limit", type=float, default=1.0, help="track limit on |x_d| (m), default 1")
-    r.add_argument("--band", type=float, default=0.02, help="settling band, relative to the peak (default 0.02)")
+    r.add_argument("--stop", type=number, default=10.0, help="horizon per point (s), default 10")
+    r.add_argument("--step", type=number, default=1e-3, help="communication step (s), default 1e-3")
+    r.add_argument("--tol", type=number, default=0.05, help="stabilised: max|x(stop)| <= tol (default 0.05)")
+    r.add_argument("--track-limit", type=number, default=1.0, help="track limit on |x_d| (m), default 1")
+    r.add_argument("--band", type=number, default=0.02, help="settling band, relative to the peak (default 0.02)")
     e = p.add_argument_group("execution and output")
     e.add_argument("--out", "-o", default="results/sweep", help="output folder (default results/sweep)")
     e.add_argument("--serial", action="store_true", help="no Dask: evaluate in this process")
@@ -82,7 +81,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         "config scheduler-address / DASK_SCHEDULER_ADDRESS when set, else a local cluster)")
     e.add_argument("--wait-workers", type=int, metavar="N",
                    help="wait until the scheduler has N workers (default: 1) before starting")
-    e.add_argument("--timeout", type=float, metavar="S",
+    e.add_argument("--timeout", type=number, metavar="S",
                    help="longest wait (s) for the scheduler and for its workers (default 300)")
     e.add_argument("--retries", type=int, default=2,
                    help="retries of a failing task before its point is stored as fmu_error (default 2)")
@@ -128,18 +127,18 @@ def _designs(args: argparse.Namespace) -> dict[str, Any]:
         for f in args.design:
             path = Path(f)
             if not path.is_file():
-                raise ValueError(f"--design: file not found: {path}")
+                raise UsageError(f"--design: file not found: {path}")
             if path.stem in designs:
-                raise ValueError(f"--design: two design files are named {path.stem!r}")
+                raise UsageError(f"--design: two design files are named {path.stem!r}")
             designs[path.stem] = Design.load(path)
         return designs
     wanted = [c.strip() for c in str(args.controllers).split(",") if c.strip()]
     unknown = [c for c in wanted if c not in PAPER_CONTROLLERS]
     if not wanted or unknown:
-        raise ValueError(f"--controllers: unknown controller {unknown[0] if unknown else ''!r}; "
+        raise UsageError(f"--controllers: unknown controller {unknown[0] if unknown else ''!r}; "
                          f"allowed: {', '.join(PAPER_CONTROLLERS)} (or --design FILE)")
     if len(set(wanted)) != len(wanted):
-        raise ValueError(f"--controllers: {args.controllers!r} lists a controller twice")
+        raise UsageError(f"--controllers: {args.controllers!r} lists a controller twice")
     all_designs = _paper_designs(args.model)
     return {c: all_designs[c] for c in wanted}
 
@@ -155,19 +154,19 @@ def _paper_designs(variant: str) -> dict[str, Any]:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run ``ipoc-cosim sweep``; prints a summary. Returns 0 (also when --limit leaves points pending), or
     130 after Ctrl-C once the finished points are stored (one line on stderr says how many)."""
-    from .runner import Execution, SweepInterrupted, run_sweep
-    from .spec import SweepSettings, SweepSpec
+    from ..sweep.runner import Execution, SweepInterrupted, run_sweep
+    from ..sweep.spec import SweepSettings, SweepSpec
 
     check_output_dir(args.out, "--out")
     designs = _designs(args)
     first = next(iter(designs.values())).params
     roa = bool(getattr(args, "roa", False))
     if getattr(args, "roa_size", None) is not None and not roa:
-        raise ValueError("--roa-size needs --roa")
+        raise UsageError("--roa-size needs --roa")
     if roa:
         if args.random is not None:
-            raise ValueError("--roa maps a grid; it does not combine with --random")
-        from .roa import ROA_SIZE, roa_axes
+            raise UsageError("--roa maps a grid; it does not combine with --random")
+        from ..sweep.roa import ROA_SIZE, roa_axes
 
         preset = roa_axes(designs, args.roa_size if args.roa_size is not None else ROA_SIZE)
         for axis, text in preset.items():
@@ -189,10 +188,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                            figure=not args.no_figure, color=args.color)
     except SweepInterrupted as exc:
         print(f"ipoc-cosim sweep: {exc}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return EXIT_SIGINT
     lines = report.summary() + certified_lines(designs, report.rows)
     if roa:
-        from .roa import ROA_FILE, roa_areas, roa_lines, write_roa
+        from ..sweep.roa import ROA_FILE, roa_areas, roa_lines, write_roa
 
         areas = roa_areas(spec, designs, report.rows)
         lines += roa_lines(areas) + [f"wrote {write_roa(Path(args.out) / ROA_FILE, areas, spec)}"]
@@ -209,7 +208,7 @@ def certified_lines(designs: dict, rows: list[dict]) -> list[str]:
     Only points whose plant parameters are the design model's count: with a mismatch the certificate says
     nothing. A start inside is certified to converge for the continuous loop, so "stabilised" should be all.
     """
-    from .region import certified_region
+    from ..sweep.region import certified_region
 
     lines = []
     for name, design in designs.items():
