@@ -1,0 +1,174 @@
+/*
+ * The T–S fuzzy PDC controller, eq. (10) (physics only; FMI in fmi2_glue.c). One FMU per design.
+ *
+ * Inputs x = [x_d, dx_d, phi, dphi]; outputs u = -sum_r h_r(s(x)) K[r,:] x, V = x^T Q x and in_box
+ * (|phi| <= phi_max and |dphi| <= dphi_max), all from the current inputs (direct feedthrough), computed when
+ * read. Premises s = (1/(m0 + m1 sin^2 phi), cos phi, sin(phi)/phi, dphi sin phi), each clipped to
+ * [s_min[k], s_max[k]]; rule r = 1 + 8 b1 + 4 b2 + 2 b3 + b4 weighs prod_k w_k,b_k with
+ * w_k0 = (s_max - s)/(s_max - s_min), w_k1 = 1 - w_k0.
+ * The operations and their order are those of ipoc_cosim/memberships.py (premises_scalar, sinc,
+ * memberships_scalar) and ipoc_cosim/pdc.py (pdc_scalar, lyapunov_scalar): bit-identical with the same libm.
+ */
+#include "fp_strict.h"
+
+#include <math.h>
+
+#include "model.h"
+
+#define PI_HALF 1.5707963267948966 /* 0.5 * math.pi, the same double */
+
+enum { STALE_U = 1u, STALE_V = 2u, STALE_BOX = 4u };
+
+#define K_AT(r, row, col) ((r)[VR_K_1_1 + 4 * (row) + (col)])
+#define S_MIN(r, k) ((r)[VR_s_min_1 + (k)])
+#define S_MAX(r, k) ((r)[VR_s_max_1 + (k)])
+#define Q_AT(r, i, j) ((r)[VR_Q_1_1 + 4 * (i) + (j)])
+
+size_t model_data_size(void) { return 0; }
+
+void model_reset(Instance *inst) { (void)inst; }
+
+/* sin(phi)/phi, exact at 0 and accurate near it (memberships.sinc). */
+static double sinc(double phi)
+{
+    if (fabs(phi) < 1e-4) {
+        const double p2 = phi * phi;
+        return 1.0 - p2 / 6.0 + p2 * p2 / 120.0;
+    }
+    return sin(phi) / phi;
+}
+
+/* u (N) of eq. (10) at the inputs (pdc_scalar). */
+static double pdc_law(const double *r)
+{
+    const double x_d = r[VR_x_d], dx_d = r[VR_dx_d], phi = r[VR_phi], dphi = r[VR_dphi];
+    const double sn = sin(phi);
+    double s[4];
+    s[0] = 1.0 / (r[VR_m0] + r[VR_m1] * sn * sn);
+    s[1] = cos(phi);
+    s[2] = sinc(phi);
+    s[3] = dphi * sn;
+    double w0[4], w1[4];
+    for (int k = 0; k < 4; ++k) {
+        const double lo = S_MIN(r, k), hi = S_MAX(r, k);
+        double v = s[k];
+        if (v < lo)
+            v = lo;
+        else if (v > hi)
+            v = hi;
+        w0[k] = (hi - v) / (hi - lo);
+        w1[k] = 1.0 - w0[k];
+    }
+    double h[16];
+    int n = 0;
+    for (int ia = 0; ia < 2; ++ia) {
+        const double wa = ia ? w1[0] : w0[0];
+        for (int ib = 0; ib < 2; ++ib) {
+            const double wab = wa * (ib ? w1[1] : w0[1]);
+            for (int ic = 0; ic < 2; ++ic) {
+                const double wabc = wab * (ic ? w1[2] : w0[2]);
+                h[n++] = wabc * w0[3];
+                h[n++] = wabc * w1[3];
+            }
+        }
+    }
+    double u = 0.0;
+    for (int i = 0; i < 16; ++i)
+        u -= h[i] * (K_AT(r, i, 0) * x_d + K_AT(r, i, 1) * dx_d + K_AT(r, i, 2) * phi + K_AT(r, i, 3) * dphi);
+    return u;
+}
+
+/* V = x^T Q x (lyapunov_scalar). */
+static double lyapunov(const double *r)
+{
+    const double x[4] = {r[VR_x_d], r[VR_dx_d], r[VR_phi], r[VR_dphi]};
+    double v = 0.0;
+    for (int i = 0; i < 4; ++i)
+        v += x[i] * (Q_AT(r, i, 0) * x[0] + Q_AT(r, i, 1) * x[1] + Q_AT(r, i, 2) * x[2] + Q_AT(r, i, 3) * x[3]);
+    return v;
+}
+
+/* fmi2OK if every s_min[k] < s_max[k], else fails naming the first pair that is not. */
+static fmi2Status check_bounds(Instance *inst)
+{
+    for (int k = 0; k < 4; ++k) {
+        const double lo = S_MIN(inst->r, k), hi = S_MAX(inst->r, k);
+        if (!(lo < hi))
+            return instance_fail(inst, "premise bounds must satisfy s_min[%d] < s_max[%d], got %.17g and %.17g",
+                                 k + 1, k + 1, lo, hi);
+    }
+    return fmi2OK;
+}
+
+fmi2Status model_check_real(Instance *inst, fmi2ValueReference vr, double value)
+{
+    switch (vr) {
+    case VR_phi_max:
+        if (!(0.0 < value && value < PI_HALF))
+            return instance_fail(inst, "fmi2SetReal: parameter phi_max must be in (0, pi/2) rad so that "
+                                 "cos(phi_max) > 0, got %.17g", value);
+        return fmi2OK;
+    case VR_dphi_max:
+        if (!(value > 0.0))
+            return instance_fail(inst, "fmi2SetReal: parameter dphi_max must be > 0 rad/s, got %.17g", value);
+        return fmi2OK;
+    case VR_m0:
+    case VR_m1:
+        if (!(value > 0.0))
+            return instance_fail(inst, "fmi2SetReal: parameter %s must be > 0 kg, got %.17g",
+                                 vr == VR_m0 ? "m0" : "m1", value);
+        return fmi2OK;
+    default:
+        return fmi2OK;
+    }
+}
+
+fmi2Status model_real_changed(Instance *inst, fmi2ValueReference vr)
+{
+    /* during initialization a pair may be set in two calls: checked on exit; while stepping at once */
+    if (vr >= VR_s_min_1 && vr < VR_s_max_1 + 4 && !instance_initializing(inst))
+        return check_bounds(inst);
+    return fmi2OK;
+}
+
+fmi2Status model_update(Instance *inst, fmi2ValueReference vr)
+{
+    double *r = inst->r;
+    if (vr == VR_u && (inst->stale & STALE_U)) {
+        if (check_bounds(inst) != fmi2OK)
+            return fmi2Error;
+        const double u = pdc_law(r);
+        if (!isfinite(u))
+            return instance_fail(inst, "u is not finite at x = (%.17g, %.17g, %.17g, %.17g)", r[VR_x_d],
+                                 r[VR_dx_d], r[VR_phi], r[VR_dphi]);
+        r[VR_u] = u;
+        inst->stale &= ~STALE_U;
+    } else if (vr == VR_V && (inst->stale & STALE_V)) {
+        const double v = lyapunov(r);
+        if (!isfinite(v))
+            return instance_fail(inst, "V is not finite at x = (%.17g, %.17g, %.17g, %.17g)", r[VR_x_d],
+                                 r[VR_dx_d], r[VR_phi], r[VR_dphi]);
+        r[VR_V] = v;
+        inst->stale &= ~STALE_V;
+    } else if (vr == VR_in_box && (inst->stale & STALE_BOX)) {
+        const double phi = r[VR_phi], dphi = r[VR_dphi], pm = r[VR_phi_max], dm = r[VR_dphi_max];
+        inst->b[VR_in_box - N_REALS] = (-pm <= phi && phi <= pm && -dm <= dphi && dphi <= dm) ? fmi2True
+                                                                                              : fmi2False;
+        inst->stale &= ~STALE_BOX;
+    }
+    return fmi2OK;
+}
+
+fmi2Status model_exit_initialization(Instance *inst)
+{
+    return check_bounds(inst);
+}
+
+fmi2Status model_do_step(Instance *inst, double t, double h)
+{
+    /* no state: the outputs follow the inputs whenever they are read */
+    (void)inst;
+    (void)t;
+    (void)h;
+    return fmi2OK;
+}
