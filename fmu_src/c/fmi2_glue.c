@@ -1,7 +1,7 @@
 /*
  * The FMI 2.0 layer shared by every native ipoc_cosim FMU (Co-Simulation and Model Exchange), written once.
  *
- * It owns the instance (memory through the importer's allocateMemory/freeMemory), the FMI state machine, the
+ * It owns the instance (its own malloc/free: canNotUseMemoryManagementFunctions="true"), the FMI state machine, the
  * checks the variable table of config.h implies (type, causality, variability, finite values, fixed
  * parameters frozen after initialization), strings, and the Model Exchange state vector (the table's
  * STATE_VRS / DERIVATIVE_VRS). The physics comes from model.c through model.h.
@@ -91,10 +91,10 @@ static fmi2Status allowed(Instance *inst, const char *function, unsigned states)
     if (allowed(inst, function, (states)) != fmi2OK)                    \
         return fmi2Error
 
-static char *copy_string(Instance *inst, const char *text)
+static char *copy_string(const char *text)
 {
     size_t n = strlen(text) + 1;
-    char *p = (char *)inst->callbacks.allocateMemory(n, 1);
+    char *p = (char *)malloc(n);
     if (p != NULL)
         memcpy(p, text, n);
     return p;
@@ -104,7 +104,7 @@ static void free_strings(Instance *inst)
 {
     for (int i = 0; i < N_STRINGS; ++i) {
         if (inst->s[i] != NULL)
-            inst->callbacks.freeMemory(inst->s[i]);
+            free(inst->s[i]);
         inst->s[i] = NULL;
     }
 }
@@ -114,15 +114,17 @@ static int load_start_values(Instance *inst)
 {
     int ok = 1;
     free_strings(inst);
-    for (int i = 0; i < N_VARIABLES; ++i) {
-        const VariableInfo *v = &VARIABLES[i];
-        if (v->type == TYPE_REAL)
-            inst->r[i] = v->real_start;
-        else if (v->type == TYPE_BOOLEAN)
-            inst->b[i - N_REALS] = v->boolean_start ? fmi2True : fmi2False;
-        else if ((inst->s[i - N_REALS - N_BOOLEANS] = copy_string(inst, v->string_start)) == NULL)
+    for (int i = 0; i < N_REALS; ++i)
+        inst->r[i] = VARIABLES[i].real_start;
+#if N_BOOLEANS > 0
+    for (int i = 0; i < N_BOOLEANS; ++i)
+        inst->b[i] = VARIABLES[N_REALS + i].boolean_start ? fmi2True : fmi2False;
+#endif
+#if N_STRINGS > 0
+    for (int i = 0; i < N_STRINGS; ++i)
+        if ((inst->s[i] = copy_string(VARIABLES[N_REALS + N_BOOLEANS + i].string_start)) == NULL)
             ok = 0;
-    }
+#endif
     inst->time = 0.0;
     inst->stale = ~0u;
     memset(inst->model, 0, model_data_size() > 0 ? model_data_size() : 1);
@@ -189,12 +191,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     fmi2CallbackFunctions cb = *functions;
     const char *name = instanceName != NULL ? instanceName : MODEL_IDENTIFIER_STRING;
-    if (cb.allocateMemory == NULL || cb.freeMemory == NULL) {
-        if (cb.logger != NULL)
-            cb.logger(cb.componentEnvironment, name, fmi2Error, "logStatusError",
-                      "fmi2Instantiate: the callbacks allocateMemory and freeMemory are required");
-        return NULL;
-    }
     if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
         if (cb.logger != NULL)
             cb.logger(cb.componentEnvironment, name, fmi2Error, "logStatusError",
@@ -209,25 +205,22 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                       "another build?)", fmuGUID != NULL ? fmuGUID : "(null)", MODEL_GUID);
         return NULL;
     }
-    Instance *inst = (Instance *)cb.allocateMemory(1, sizeof(Instance));
+    Instance *inst = (Instance *)calloc(1, sizeof(Instance));
     if (inst == NULL)
         return NULL;
-    memset(inst, 0, sizeof *inst);
     inst->callbacks = cb;
     inst->type = fmuType;
     inst->logging_on = loggingOn ? 1 : 0;
     inst->state = ST_INSTANTIATED;
-    inst->instance_name = copy_string(inst, name);
-    inst->model = cb.allocateMemory(1, model_data_size() > 0 ? model_data_size() : 1);
+    inst->instance_name = copy_string(name);
+    inst->model = calloc(1, model_data_size() > 0 ? model_data_size() : 1);
     if (inst->instance_name == NULL || inst->model == NULL || !load_start_values(inst)) {
         if (cb.logger != NULL)
             cb.logger(cb.componentEnvironment, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
         free_strings(inst);
-        if (inst->model != NULL)
-            cb.freeMemory(inst->model);
-        if (inst->instance_name != NULL)
-            cb.freeMemory(inst->instance_name);
-        cb.freeMemory(inst);
+        free(inst->model);
+        free(inst->instance_name);
+        free(inst);
         return NULL;
     }
     return inst;
@@ -238,11 +231,10 @@ void fmi2FreeInstance(fmi2Component c)
     Instance *inst = (Instance *)c;
     if (inst == NULL)
         return;
-    fmi2CallbackFreeMemory release = inst->callbacks.freeMemory;
     free_strings(inst);
-    release(inst->model);
-    release(inst->instance_name);
-    release(inst);
+    free(inst->model);
+    free(inst->instance_name);
+    free(inst);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
@@ -437,10 +429,10 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
                 return instance_fail(inst, FIXED_MESSAGE " (got \"%.200s\")", "fmi2SetString", v->name, value[i]);
             continue;
         }
-        char *copy = copy_string(inst, value[i]);
+        char *copy = copy_string(value[i]);
         if (copy == NULL)
             return instance_fail(inst, "fmi2SetString: out of memory");
-        inst->callbacks.freeMemory(*slot);
+        free(*slot);
         *slot = copy;
     }
     return fmi2OK;

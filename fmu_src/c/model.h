@@ -66,39 +66,47 @@ typedef struct Instance {
     char message[1024];
 } Instance;
 
+/* The functions below link the glue and the model inside one binary; they are not exported, so that two FMUs
+ * in one process (even loaded with RTLD_GLOBAL) never bind to each other's model. */
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(_WIN32)
+#define IPOC_INTERNAL __attribute__((visibility("hidden")))
+#else
+#define IPOC_INTERNAL
+#endif
+
 /* ---- provided by the glue to the model ---------------------------------------------------------------- */
 
 /* Log an error through the logger callback (always, whatever loggingOn says), put the instance in the error
  * state and return fmi2Error. The message is printf-formatted. */
-fmi2Status instance_fail(Instance *inst, const char *format, ...)
+IPOC_INTERNAL fmi2Status instance_fail(Instance *inst, const char *format, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 2, 3)))
 #endif
     ;
 
 /* Whether the instance has not yet left initialization (fixed parameters may still change). */
-int instance_initializing(const Instance *inst);
+IPOC_INTERNAL int instance_initializing(const Instance *inst);
 
 /* ---- implemented by each model.c ----------------------------------------------------------------------- */
 
-size_t model_data_size(void);
+IPOC_INTERNAL size_t model_data_size(void);
 
 /* (Re)set the model's private data after the start values were loaded (instantiate, reset). */
-void model_reset(Instance *inst);
+IPOC_INTERNAL void model_reset(Instance *inst);
 
 /* Range check of a Real the glue accepted (right type, settable now, finite); fmi2OK or instance_fail(...). */
-fmi2Status model_check_real(Instance *inst, fmi2ValueReference vr, double value);
+IPOC_INTERNAL fmi2Status model_check_real(Instance *inst, fmi2ValueReference vr, double value);
 
 /* Side effects of a Real just stored in r[vr] (e.g. an initial state shown in its output). */
-fmi2Status model_real_changed(Instance *inst, fmi2ValueReference vr);
+IPOC_INTERNAL fmi2Status model_real_changed(Instance *inst, fmi2ValueReference vr);
 
 /* Make the value of vr (a Real, or a Boolean by its global value reference) current before it is read. */
-fmi2Status model_update(Instance *inst, fmi2ValueReference vr);
+IPOC_INTERNAL fmi2Status model_update(Instance *inst, fmi2ValueReference vr);
 
 /* Checks on fmi2ExitInitializationMode. */
-fmi2Status model_exit_initialization(Instance *inst);
+IPOC_INTERNAL fmi2Status model_exit_initialization(Instance *inst);
 
 /* Co-Simulation: advance from t over h (s); inputs held. */
-fmi2Status model_do_step(Instance *inst, double t, double h);
+IPOC_INTERNAL fmi2Status model_do_step(Instance *inst, double t, double h);
 
 #endif

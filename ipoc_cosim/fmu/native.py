@@ -1,0 +1,369 @@
+"""The native backend: FMI 2.0 FMUs (Co-Simulation and Model Exchange) compiled from C99 sources.
+
+An FMU is ``fmu_src/c/fmi2_glue.c`` (every fmi2* function, shared), ``fmu_src/c/<kind>/model.c`` (the model's
+equations), ``model.h``/``fp_strict.h``, and a ``config.h`` generated here from the :class:`~.interface.Interface`
+(GUID, model identifier, the variable table with the baked-in start values, one ``VR_<name>`` per variable, the
+Model Exchange state vector). The FMU ships those sources (with ``buildDescription.xml`` and the FMI 2.0 headers
+from fmpy) and a binary for this platform built by ``fmpy.build.build_platform_binary`` (CMake). Same interface,
+same bytes: the GUID is derived from the content and the archive is written reproducibly.
+
+Needs a C compiler and cmake (the ``cmake`` package from pip will do); without them
+:class:`NativeBuildError` says, in one line, which is missing.
+"""
+from __future__ import annotations
+
+import contextlib
+import importlib.resources
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+from typing import Iterator, Mapping, Sequence
+
+from .bundling import content_guid, write_zip
+from .interface import DEFAULT_EXPERIMENT, Interface, Variable
+from .model_description import model_description_xml
+
+__all__ = ["NativeBuildError", "build_native_fmu", "native_sources", "config_header", "find_toolchain",
+           "SOURCE_FILES", "FMI_HEADERS"]
+
+#: Files compiled into the binary (relative to the FMU's ``sources/``), in the order given to the compiler.
+SOURCE_FILES: tuple[str, ...] = ("fmi2_glue.c", "model.c")
+#: Shared headers copied from ``fmu_src/c`` into ``sources/``.
+SHARED_HEADERS: tuple[str, ...] = ("model.h", "fp_strict.h")
+#: The FMI 2.0 headers copied from fmpy's installation (``fmpy/c-code``) into ``sources/`` at build time.
+FMI_HEADERS: tuple[str, ...] = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+#: Variables each model.c reads by name (it fails to compile without their VR_ constants).
+_REQUIRED: Mapping[str, tuple[str, ...]] = {
+    "plant": ("u", "x_d", "dx_d", "phi", "dphi", "m0", "m1", "l", "g", "x_d0", "dx_d0", "phi0", "dphi0", "h_max",
+              "der(x_d)", "der(dx_d)", "der(phi)", "der(dphi)"),
+    "pdc": ("x_d", "dx_d", "phi", "dphi", "u", "V", "m0", "m1", "phi_max", "dphi_max", "in_box"),
+}
+#: Blocks model.c indexes from their first element: name pattern, count (row-major).
+_BLOCKS: Mapping[str, tuple[tuple[str, Sequence[str]], ...]] = {
+    "plant": (("der(x_d)..der(dphi)", ("der(x_d)", "der(dx_d)", "der(phi)", "der(dphi)")),),
+    "pdc": (("K", tuple(f"K[{r},{c}]" for r in range(1, 17) for c in range(1, 5))),
+            ("s_min", tuple(f"s_min[{k}]" for k in range(1, 5))),
+            ("s_max", tuple(f"s_max[{k}]" for k in range(1, 5))),
+            ("Q", tuple(f"Q[{i},{j}]" for i in range(1, 5) for j in range(1, 5)))),
+}
+_CAUSALITY = {"parameter": "CAUSALITY_PARAMETER", "calculatedParameter": "CAUSALITY_CALCULATED_PARAMETER",
+              "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT", "local": "CAUSALITY_LOCAL"}
+_VARIABILITY = {"constant": "VARIABILITY_CONSTANT", "fixed": "VARIABILITY_FIXED", "tunable": "VARIABILITY_TUNABLE",
+                "discrete": "VARIABILITY_DISCRETE", "continuous": "VARIABILITY_CONTINUOUS"}
+_TYPE = {"Real": "TYPE_REAL", "Boolean": "TYPE_BOOLEAN", "String": "TYPE_STRING"}
+_PLACEHOLDER_GUID = "{00000000-0000-0000-0000-000000000000}"
+_BUILD_LOCK = threading.Lock()  # the build redirects the process's stdout/stderr and may extend PATH
+
+
+class NativeBuildError(RuntimeError):
+    """A native FMU cannot be built here (no C compiler, no cmake, or the build failed); one-line message."""
+
+
+# ---- the C sources ------------------------------------------------------------------------------------
+def _c_source_dir() -> Path:
+    """``fmu_src/c``: from the installed package (``ipoc_cosim.fmu_src``) or the source checkout."""
+    with contextlib.suppress(ModuleNotFoundError, TypeError, FileNotFoundError):
+        res = importlib.resources.files("ipoc_cosim.fmu_src") / "c"
+        if res.is_dir():
+            return Path(str(res))
+    here = Path(__file__).resolve().parents[2] / "fmu_src" / "c"
+    if here.is_dir():
+        return here
+    raise NativeBuildError("the native FMU sources (fmu_src/c) are not installed with ipoc_cosim")
+
+
+def _fmi_header_dir() -> Path:
+    import fmpy
+
+    folder = Path(fmpy.__file__).resolve().parent / "c-code"
+    missing = [h for h in FMI_HEADERS if not (folder / h).is_file()]
+    if missing:
+        raise NativeBuildError(f"fmpy's FMI 2.0 headers {', '.join(missing)} are missing from {folder}")
+    return folder
+
+
+def c_identifier(name: str) -> str:
+    """``VR_<name>`` with every non-identifier character as '_' (K[3,2] -> VR_K_3_2, der(phi) -> VR_der_phi)."""
+    return "VR_" + re.sub(r"_+", "_", re.sub(r"[^A-Za-z0-9_]", "_", name)).strip("_")
+
+
+def _c_string(text: str) -> str:
+    out = []
+    for byte in text.encode("utf-8"):
+        ch = chr(byte)
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif 32 <= byte < 127 and ch != "?":  # '?' escaped: no trigraphs
+            out.append(ch)
+        else:
+            out.append(f"\\{byte:03o}")
+    return '"' + "".join(out) + '"'
+
+
+def _c_double(value: float) -> str:
+    """An exact C99 hexadecimal literal of ``value`` (with its repr as a comment)."""
+    return f"{float(value).hex()} /* {float(value)!r} */"
+
+
+def _check_interface(interface: Interface) -> None:
+    """The variables model.c reads exist, with the right types, and its blocks are contiguous."""
+    kind = interface.kind
+    missing = [n for n in _REQUIRED[kind] if n not in interface]
+    if missing:
+        raise ValueError(f"{interface.model_name}: the native {kind} model needs the variables {missing}")
+    if interface.variable(_REQUIRED[kind][-1]).type != ("Boolean" if kind == "pdc" else "Real"):
+        raise ValueError(f"{interface.model_name}: {_REQUIRED[kind][-1]} has the wrong type for the native model")
+    for label, names in _BLOCKS[kind]:
+        vrs = [interface.vr(n) for n in names]
+        if vrs != list(range(vrs[0], vrs[0] + len(vrs))):
+            raise ValueError(f"{interface.model_name}: the native model needs {label} at consecutive value "
+                             f"references (row-major), got {vrs}")
+
+
+def _table_row(v: Variable) -> str:
+    real = _c_double(v.start) if v.type == "Real" and v.start is not None else "0.0"
+    boolean = "1" if v.type == "Boolean" and v.start else "0"
+    string = _c_string(v.start) if v.type == "String" and v.start is not None else '""'
+    return (f"    {{{_c_string(v.name)}, {_TYPE[v.type]}, {_CAUSALITY[v.causality]}, {_VARIABILITY[v.variability]}, "
+            f"{real}, {boolean}, {string}}}")
+
+
+def config_header(interface: Interface, guid: str) -> bytes:
+    """The generated ``config.h`` of ``interface`` with ``guid`` (see the module docstring)."""
+    _check_interface(interface)
+    variables = interface.variables
+    idents = [c_identifier(v.name) for v in variables]
+    if len(set(idents)) != len(idents):
+        dup = next(i for i in idents if idents.count(i) > 1)
+        raise ValueError(f"{interface.model_name}: two variables map to the C name {dup}")
+    counts = {t: len(interface.of_type(t)) for t in ("Real", "Boolean", "String")}  # type: ignore[arg-type]
+    states = interface.states
+    lines = [
+        f"/* config.h of {interface.model_name}: generated by ipoc_cosim.fmu.native from the FMU's interface. */",
+        "/* Do not edit: rebuild the FMU instead. */",
+        "#ifndef IPOC_CONFIG_H",
+        "#define IPOC_CONFIG_H",
+        "",
+        f"#define MODEL_IDENTIFIER {interface.model_name}",
+        f"#define MODEL_IDENTIFIER_STRING {_c_string(interface.model_name)}",
+        f"#define MODEL_GUID {_c_string(guid)}",
+        f"#define MODEL_KIND_{interface.kind.upper()} 1",
+        "",
+        f"#define N_REALS {counts['Real']}",
+        f"#define N_BOOLEANS {counts['Boolean']}",
+        f"#define N_STRINGS {counts['String']}",
+        f"#define N_STATES {len(states)}",
+        f"#define STATE_VR_LIST {', '.join(str(interface.vr(s)) for s in states) or '0'}",
+        f"#define DERIVATIVE_VR_LIST {', '.join(str(interface.vr(v.name)) for v in interface.derivatives) or '0'}",
+        "",
+        "/* value references (index in the variable table) */",
+    ]
+    lines += [f"#define {ident} {vr}u /* {v.type} {v.causality} {v.variability} */"
+              for vr, (ident, v) in enumerate(zip(idents, variables))]
+    lines += ["", "/* name, type, causality, variability, Real start, Boolean start, String start */",
+              "#define VARIABLE_TABLE \\"]
+    lines.append(", \\\n".join(_table_row(v) for v in variables))
+    lines += ["", "#endif", ""]
+    return "\n".join(lines).encode("utf-8")
+
+
+def build_description_xml(model_identifier: str) -> bytes:
+    """``sources/buildDescription.xml`` (the FMI 3.0 format, which FMI 2.0.4 adopts for source FMUs)."""
+    files = "\n".join(f'      <SourceFile name="{name}"/>' for name in SOURCE_FILES)
+    return (
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        '<fmiBuildDescription fmiVersion="3.0">\n'
+        f'  <BuildConfiguration modelIdentifier="{model_identifier}" description="Compile the C99 files below '
+        f'with sources/ as include directory into a shared library; link the C math library (libm) where it is '
+        f'separate.">\n'
+        '    <SourceFileSet language="C99">\n'
+        f'{files}\n'
+        '    </SourceFileSet>\n'
+        '    <Library name="m" external="true" description="C math library (sin, cos, ceil); part of libc on '
+        'some platforms"/>\n'
+        '  </BuildConfiguration>\n'
+        '</fmiBuildDescription>\n'
+    ).encode("utf-8")
+
+
+def native_sources(interface: Interface, guid: str) -> dict[str, bytes]:
+    """Everything under ``sources/`` (name relative to it -> content) for ``interface`` with ``guid``."""
+    c_dir = _c_source_dir()
+    fmi_dir = _fmi_header_dir()
+    files = {"fmi2_glue.c": (c_dir / "fmi2_glue.c").read_bytes(),
+             "model.c": (c_dir / interface.kind / "model.c").read_bytes(),
+             "config.h": config_header(interface, guid),
+             "buildDescription.xml": build_description_xml(interface.model_name)}
+    files.update({name: (c_dir / name).read_bytes() for name in SHARED_HEADERS})
+    files.update({name: (fmi_dir / name).read_bytes() for name in FMI_HEADERS})
+    return files
+
+
+# ---- toolchain -------------------------------------------------------------------------------------------
+def _cmake_dir() -> str | None:
+    """Folder of the cmake executable: on PATH, else the pip ``cmake`` package's."""
+    found = shutil.which("cmake")
+    if found:
+        return str(Path(found).parent)
+    with contextlib.suppress(ImportError):
+        import cmake  # the pip package
+
+        exe = Path(cmake.CMAKE_BIN_DIR) / ("cmake.exe" if sys.platform == "win32" else "cmake")
+        if exe.is_file():
+            return str(exe.parent)
+    return None
+
+
+def find_toolchain() -> tuple[str, str | None]:
+    """(folder of cmake, C compiler or None on Windows where CMake finds Visual Studio itself).
+
+    Raises :class:`NativeBuildError` naming what is missing.
+    """
+    cmake_dir = _cmake_dir()
+    if cmake_dir is None:
+        raise NativeBuildError("native FMU build needs cmake: not found on PATH and the 'cmake' package is not "
+                               "installed (pip install cmake)")
+    if sys.platform == "win32":
+        return cmake_dir, None
+    cc = os.environ.get("CC")
+    if cc:
+        found = shutil.which(cc.split()[0]) if cc.split() else None
+        if found is None:
+            raise NativeBuildError(f"native FMU build needs a C compiler: CC={cc!r} is not an executable")
+        return cmake_dir, found
+    for name in ("cc", "gcc", "clang"):
+        found = shutil.which(name)
+        if found:
+            return cmake_dir, found
+    raise NativeBuildError("native FMU build needs a C compiler: CC is unset and none of cc, gcc, clang is on PATH")
+
+
+@contextlib.contextmanager
+def _build_environment(cmake_dir: str, log: Path) -> Iterator[None]:
+    """cmake on PATH, and this process's stdout/stderr (CMake's and the compiler's output) sent to ``log``."""
+    old_path = os.environ.get("PATH")
+    os.environ["PATH"] = cmake_dir + os.pathsep + (old_path or "")
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    saved = []
+    try:
+        with open(log, "wb") as fh:
+            for fd in (1, 2):
+                try:
+                    saved.append((fd, os.dup(fd)))
+                    os.dup2(fh.fileno(), fd)
+                except OSError:
+                    pass
+            try:
+                yield
+            finally:
+                for fd, copy in saved:
+                    os.dup2(copy, fd)
+                    os.close(copy)
+    finally:
+        if old_path is None:
+            os.environ.pop("PATH", None)
+        else:
+            os.environ["PATH"] = old_path
+
+
+def _cmake_options(unzipdir: Path) -> dict[str, str]:
+    options = {"CMAKE_C_STANDARD:STRING": "99", "CMAKE_C_EXTENSIONS:BOOL": "OFF"}
+    if sys.platform != "win32":
+        # fmpy's CMakeLists links no libm: the binary must name it (NEEDED), a host need not carry it.
+        # The prefix map keeps the temporary build folder out of the binary (same sources, same bytes).
+        options["CMAKE_C_STANDARD_LIBRARIES:STRING"] = "-lm"
+        options["CMAKE_C_FLAGS:STRING"] = f"-ffile-prefix-map={unzipdir.as_posix()}=."
+    return options
+
+
+def _last_error_line(log: Path) -> str:
+    lines = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    errors = [ln for ln in lines if "error" in ln.lower()]
+    return (errors or lines or ["(no output)"])[0][:300]
+
+
+def build_binary(unzipdir: Path, build_dir: Path, model_identifier: str) -> Path:
+    """Compile the extracted FMU at ``unzipdir`` (its ``sources/``) with fmpy's CMake project; the binary's path."""
+    import fmpy
+    from fmpy.build import build_platform_binary
+
+    cmake_dir, _ = find_toolchain()
+    log = build_dir.parent / f"{build_dir.name}.log"
+    build_dir.mkdir(parents=True, exist_ok=True)
+    with _BUILD_LOCK:
+        try:
+            with _build_environment(cmake_dir, log):
+                build_platform_binary(unzipdir, build_dir, cmake_options=_cmake_options(unzipdir))
+        except subprocess.CalledProcessError as exc:
+            raise NativeBuildError(f"building {model_identifier}'s binary failed (cmake exit {exc.returncode}): "
+                                   f"{_last_error_line(log)}") from None
+    binary = unzipdir / "binaries" / fmpy.platform / (model_identifier + fmpy.sharedLibraryExtension)
+    if not binary.is_file():
+        raise NativeBuildError(f"building {model_identifier}'s binary produced no {binary.name}: "
+                               f"{_last_error_line(log)}")
+    return binary
+
+
+def _generation_tool() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        v = version("ipoc-cosim")
+    except PackageNotFoundError:
+        v = "unknown"
+    return f"ipoc_cosim {v} (native C99 backend)"
+
+
+def _model_description(interface: Interface, guid: str, default_experiment: tuple[float, float, float]) -> bytes:
+    return model_description_xml(interface, guid=guid, generation_tool=_generation_tool(), co_simulation=True,
+                                 model_exchange=True, source_files=SOURCE_FILES,
+                                 default_experiment=default_experiment)
+
+
+# ---- the FMU ---------------------------------------------------------------------------------------------
+def build_native_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *,
+                     default_experiment: tuple[float, float, float] = DEFAULT_EXPERIMENT) -> Path:
+    """Write ``<dest_dir>/<model_name>.fmu``: Co-Simulation and Model Exchange, ``sources/`` and the binary for
+    this platform; the start values are the interface's (the baked-in gains, bounds, Q and parameters).
+
+    Raises :class:`NativeBuildError` when no C compiler or no cmake is found or the build fails.
+    """
+    find_toolchain()  # fail early, before any work
+    default_experiment = tuple(float(v) for v in default_experiment)  # type: ignore[assignment]
+    # The GUID hashes what the binary is built from: the sources (with a placeholder GUID) and the description.
+    draft = native_sources(interface, _PLACEHOLDER_GUID)
+    guid = content_guid(b"ipoc_cosim native FMU 1", _model_description(interface, _PLACEHOLDER_GUID,
+                                                                          default_experiment),
+                        *(name.encode() + b"\0" + draft[name] for name in sorted(draft)))
+    files = {f"sources/{name}": data for name, data in native_sources(interface, guid).items()}
+    files["modelDescription.xml"] = _model_description(interface, guid, default_experiment)
+
+    dest = Path(dest_dir)
+    dest.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f"native-{interface.model_name}-") as tmp:
+        unzipdir = Path(tmp) / "fmu"
+        for name, data in files.items():
+            target = unzipdir / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+        binary = build_binary(unzipdir, Path(tmp) / "build", interface.model_name)
+        files[binary.relative_to(unzipdir).as_posix()] = binary.read_bytes()
+    path = write_zip(dest / f"{interface.model_name}.fmu", files)
+    _validate(path)
+    return path
+
+
+def _validate(path: Path) -> None:
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(path))
+    if problems:
+        raise NativeBuildError(f"{path.name} fails fmpy's validation: {problems[0]}")
