@@ -21,7 +21,14 @@ enum { STALE_DERIVATIVES = 1u };
 
 size_t model_data_size(void) { return 0; }
 
-void model_reset(Instance *inst) { (void)inst; }
+/* The state outputs start at the initial-state parameters (they have no start value of their own). */
+void model_reset(Instance *inst)
+{
+    inst->r[VR_x_d] = inst->r[VR_x_d0];
+    inst->r[VR_dx_d] = inst->r[VR_dx_d0];
+    inst->r[VR_phi] = inst->r[VR_phi0];
+    inst->r[VR_dphi] = inst->r[VR_dphi0];
+}
 
 /* dx/dt of eq. (4): rhs_scalar of ipoc_cosim/plant.py, the same expressions. */
 static void rhs(double m0, double m1, double l, double g, double x_d, double dx_d, double phi, double dphi,
