@@ -338,22 +338,22 @@ def test_wrong_state_calls_are_errors_not_crashes(open_native):
 @pytest.mark.slow
 def test_bad_inputs_and_parameters_are_errors_with_a_message(open_native):
     f = open_native("plant").init()
-    expect_error(f.set, u=float("nan"))
+    expect_error(lambda: f.set(u=float("nan")))
     assert "input u must be finite, got nan" in _last_error(f)
     expect_error(f.slave.doStep, 0.0, 1e-3)                      # the instance refuses to go on
     f.slave.reset()
     f.slave.setupExperiment(startTime=0.0)
     f.slave.enterInitializationMode()
-    expect_error(f.set, m0=-1.0)
+    expect_error(lambda: f.set(m0=-1.0))
     assert "parameter m0 must be > 0 kg, got -1" in _last_error(f)
     f.slave.reset()
     f.init()
-    expect_error(f.set, l=0.5)                                    # fixed after initialization
+    expect_error(lambda: f.set(l=0.5))                                    # fixed after initialization
     assert "l is a fixed parameter" in _last_error(f)
     f.slave.reset()
     f.init()
     f.set(l=f.get("l")[0])                                        # the same value is fine
-    expect_error(f.set, x_d=1.0)
+    expect_error(lambda: f.set(x_d=1.0))
     assert "x_d is an output and cannot be set" in _last_error(f)
     f.slave.reset()
     f.init()
@@ -388,12 +388,12 @@ def test_controller_tunable_gains_and_bound_checks(open_native, designs):
     u1 = f.get("u")[0]
     assert u1 == pdc_scalar(K.tolist(), d.bounds.tolist(), d.params.m0, d.params.m1, 0.1, 0.0, 0.2, 0.0)[0]
     assert u1 != u0
-    expect_error(f.set, **{"s_min[2]": 2.0})                      # s_min[2] >= s_max[2] = 1
+    expect_error(lambda: f.set(**{"s_min[2]": 2.0}))                      # s_min[2] >= s_max[2] = 1
     assert "s_min[2] < s_max[2]" in _last_error(f)
     f.slave.reset()
     f.slave.setupExperiment(startTime=0.0)
     f.slave.enterInitializationMode()
-    expect_error(f.set, phi_max=2.0)
+    expect_error(lambda: f.set(phi_max=2.0))
     assert "phi_max must be in (0, pi/2)" in _last_error(f)
     f.slave.reset()
     f.init()
@@ -411,7 +411,7 @@ def test_errors_are_logged_without_logging_on(native_fmus, native_unzipped):
     try:
         f.slave.setDebugLogging(False, [])
         f.init()
-        expect_error(f.set, u=float("inf"))
+        expect_error(lambda: f.set(u=float("inf")))
         assert "input u must be finite, got inf" in _last_error(f)
     finally:
         f.free()
@@ -437,7 +437,7 @@ def test_thousand_instantiate_free_cycles_in_process(native_fmus, native_unzippe
         assert u == first
         if k % 2:
             slave.terminate()
-        slave.freeInstance()
+        slave.fmi2FreeInstance(slave.component)  # fmpy's freeInstance() would also unload the library
     slave.freeLibrary()
 
 
