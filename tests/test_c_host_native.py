@@ -1,0 +1,108 @@
+"""The native FMUs in a plain C host (tests/c_host/native_host.c): no Python linked, no environment set, each
+binary loaded with dlopen(RTLD_NOW | RTLD_LOCAL); the closed loop it runs against the Python RK4/PDC reference,
+and valgrind memcheck over 100 instantiate/free cycles.
+"""
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+import memcheck
+from ipoc_cosim import reference as R
+from ipoc_cosim.fmu.interface import controller_interface, plant_interface
+from ipoc_cosim.fmu.native import build_native_fmu
+from ipoc_cosim.params import PAPER
+
+pytestmark = pytest.mark.slow  # compiles C, builds FMUs, runs valgrind
+
+SOURCE = Path(__file__).resolve().parent / "c_host" / "native_host.c"
+H, STEPS = 1e-3, 2000
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory) -> Path:
+    if sys.platform != "linux":
+        pytest.skip("the C host loads binaries/linux64 with dlopen: Linux only")
+    compiler = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+    if compiler is None:
+        pytest.skip("no C compiler (cc, gcc or clang) on PATH")
+    headers = Path(fmpy.__file__).resolve().parent / "c-code"
+    exe = tmp_path_factory.mktemp("native_host") / "native_host"
+    proc = subprocess.run([compiler, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
+                           str(SOURCE), f"-I{headers}", "-ldl"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    ldd = subprocess.run(["ldd", str(exe)], capture_output=True, text=True).stdout
+    assert "python" not in ldd.lower(), ldd       # the host links no Python
+    return exe
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory, designs) -> dict[str, tuple[Path, str, dict[str, int]]]:
+    """key -> (extracted binary, GUID, value references by name) of the native plant and Theorem 2 controller."""
+    dest = tmp_path_factory.mktemp("native_host_fmus")
+    built = {"plant": build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3), dest),
+             "controller": build_native_fmu(controller_interface(designs["theorem2"]), dest)}
+    out = {}
+    for key, path in built.items():
+        md = read_model_description(str(path))
+        folder = dest / key
+        with zipfile.ZipFile(path) as zf:
+            zf.extractall(folder)
+        lib = folder / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+        out[key] = (lib, md.guid, {v.name: v.valueReference for v in md.modelVariables})
+    return out
+
+
+def _args(host: Path, fmus, repeats: int, steps: int, x0) -> list[str]:
+    (plib, pguid, pvr), (clib, cguid, cvr) = fmus["plant"], fmus["controller"]
+    return [str(host), str(plib), pguid, str(clib), cguid, str(repeats), str(steps), repr(H),
+            *(repr(float(v)) for v in x0),
+            *(str(pvr[n]) for n in ("u", "x_d", "dx_d", "phi", "dphi", "x_d0", "dx_d0", "phi0", "dphi0")),
+            *(str(cvr[n]) for n in ("x_d", "dx_d", "phi", "dphi", "u"))]
+
+
+def test_native_host_runs_the_closed_loop_20_times(host, fmus, designs):
+    x0 = (0.1, 0.0, 0.4, -0.3)
+    proc = subprocess.run(_args(host, fmus, 20, STEPS, x0), capture_output=True, text=True, timeout=300,
+                          env={})                                    # no environment at all
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = [ln.split() for ln in proc.stdout.splitlines() if ln.startswith("x ")]
+    assert [int(r[1]) for r in rows] == list(range(20))
+    got = np.array([[float(v) for v in r[2:]] for r in rows])
+    assert np.all(got == got[0])                                     # every repeat the same numbers
+    ref = R.sampled(PAPER.params, designs["theorem2"], x0, STEPS * H, H)
+    assert np.max(np.abs(got[0, :4] - ref.x[-1])) <= 1e-12
+    assert abs(got[0, 4] - ref.u[-2]) <= 1e-12                        # the u applied over the last step
+
+
+def test_native_host_gets_an_error_status_not_a_crash(host, fmus):
+    args = _args(host, fmus, 1, 10, (0.0, 0.0, 0.5, 0.0))
+    args[7] = "-1e-3"                                                 # a negative step size
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=60, env={})
+    assert proc.returncode == 1, proc.stderr[-3000:]
+    assert "communication step size must be finite and > 0 s" in proc.stderr
+    assert "plant fmi2DoStep returned status 3" in proc.stderr
+
+
+def test_valgrind_no_invalid_access_and_no_leak_over_100_cycles(host, fmus):
+    exe = memcheck.valgrind()
+    proc = subprocess.run([exe, "--leak-check=full", "--error-exitcode=99",
+                           *_args(host, fmus, 100, 20, (0.0, 0.0, 0.5, 0.0))],
+                          capture_output=True, text=True, timeout=600, env={})
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert len([ln for ln in proc.stdout.splitlines() if ln.startswith("x ")]) == 100
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr, proc.stderr[-4000:]
+    assert not re.search(r"Invalid (read|write|free)|uninitialised|Mismatched free", proc.stderr)
+    # glibc's loader keeps a few blocks of dlopen (still reachable); nothing of ours may be lost
+    assert ("All heap blocks were freed" in proc.stderr
+            or re.search(r"definitely lost: 0 bytes in 0 blocks", proc.stderr)), proc.stderr[-4000:]
+    assert not re.search(r"(indirectly|possibly) lost: [1-9]", proc.stderr), proc.stderr[-4000:]
