@@ -1,0 +1,56 @@
+"""Native vs pythonfmu FMUs: build both, run the 20 s closed loop (Theorem 2, h = 1 ms, Gauss-Seidel) through
+ipoc_cosim's master on each, print the largest difference, whether the runs are bit-identical, and the wall time
+per run (median of ``--repeats``). Run: ``.venv/bin/python -m bench.native_compare``.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_parameters
+from ipoc_cosim.cosim import Master
+from ipoc_cosim.fmu.interface import controller_interface, plant_interface
+from ipoc_cosim.fmu.native import build_native_fmu
+from ipoc_cosim.fmu_build import build_controller_fmu, build_plant_fmu
+from ipoc_cosim.paper import paper_designs
+from ipoc_cosim.params import PAPER, STATE_NAMES
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    design = paper_designs("exact")["theorem2"]
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        native = (build_native_fmu(plant_interface(design.params, PAPER.x0, 1e-3), Path(tmp) / "n"),
+                  build_native_fmu(controller_interface(design), Path(tmp) / "n"))
+        t_build = time.perf_counter() - t0
+        python = (build_plant_fmu(Path(tmp) / "p", params=design.params), build_controller_fmu(design, Path(tmp) / "p"))
+        runs, times = {}, {}
+        for name, (plant, ctrl) in (("native", native), ("pythonfmu", python)):
+            with Master(closed_loop_system(plant, ctrl, x0_parameters(PAPER.x0)), step=1e-3) as master:
+                walls = []
+                for _ in range(args.repeats):
+                    t0 = time.perf_counter()
+                    res = master.run(20.0, progress=False)
+                    walls.append(time.perf_counter() - t0)
+            cols = trajectory_columns(res.data)
+            runs[name] = np.column_stack([cols[n] for n in (*STATE_NAMES, "u")])
+            times[name] = statistics.median(walls)
+    diff = float(np.max(np.abs(runs["native"] - runs["pythonfmu"])))
+    print(f"native build (plant + controller): {t_build:.2f} s")
+    print(f"20 s closed loop, 20000 steps: max |native - pythonfmu| = {diff:.3g}; "
+          f"bit-identical: {runs['native'].tobytes() == runs['pythonfmu'].tobytes()}")
+    for name, t in times.items():
+        print(f"  {name:9s}: {t:.3f} s per run ({t / 20000 * 1e6:.1f} us per step)")
+    print(f"  speed-up native vs pythonfmu: {times['pythonfmu'] / times['native']:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
