@@ -127,7 +127,6 @@ static int load_start_values(Instance *inst)
 #endif
     inst->time = 0.0;
     inst->stale = ~0u;
-    memset(inst->model, 0, model_data_size() > 0 ? model_data_size() : 1);
     model_reset(inst);
     return ok;
 }
@@ -213,12 +212,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->logging_on = loggingOn ? 1 : 0;
     inst->state = ST_INSTANTIATED;
     inst->instance_name = copy_string(name);
-    inst->model = calloc(1, model_data_size() > 0 ? model_data_size() : 1);
-    if (inst->instance_name == NULL || inst->model == NULL || !load_start_values(inst)) {
+    if (inst->instance_name == NULL || !load_start_values(inst)) {
         if (cb.logger != NULL)
             cb.logger(cb.componentEnvironment, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
         free_strings(inst);
-        free(inst->model);
         free(inst->instance_name);
         free(inst);
         return NULL;
@@ -232,7 +229,6 @@ void fmi2FreeInstance(fmi2Component c)
     if (inst == NULL)
         return;
     free_strings(inst);
-    free(inst->model);
     free(inst->instance_name);
     free(inst);
 }

@@ -62,7 +62,6 @@ typedef struct Instance {
     fmi2Boolean b[N_BOOLEAN_SLOTS];
     char *s[N_STRING_SLOTS];
     unsigned stale;                /* bit per lazily computed output group, set by every set (the model's use) */
-    void *model;                   /* the model's private data (model_data_size() bytes, zeroed) */
     char message[1024];
 } Instance;
 
@@ -89,9 +88,7 @@ IPOC_INTERNAL int instance_initializing(const Instance *inst);
 
 /* ---- implemented by each model.c ----------------------------------------------------------------------- */
 
-IPOC_INTERNAL size_t model_data_size(void);
-
-/* (Re)set the model's private data after the start values were loaded (instantiate, reset). */
+/* Called after the start values were loaded (instantiate, reset): values derived from them. */
 IPOC_INTERNAL void model_reset(Instance *inst);
 
 /* Range check of a Real the glue accepted (right type, settable now, finite); fmi2OK or instance_fail(...). */

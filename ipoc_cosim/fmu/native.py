@@ -67,9 +67,9 @@ class NativeBuildError(RuntimeError):
 
 # ---- the C sources ------------------------------------------------------------------------------------
 def _c_source_dir() -> Path:
-    """``fmu_src/c``: from the installed package (``ipoc_cosim.fmu_src``) or the source checkout."""
+    """``fmu_src/c``: from the installed package (``ipoc_cosim._fmu_src``) or the source checkout."""
     with contextlib.suppress(ModuleNotFoundError, TypeError, FileNotFoundError):
-        res = importlib.resources.files("ipoc_cosim.fmu_src") / "c"
+        res = importlib.resources.files("ipoc_cosim._fmu_src") / "c"
         if res.is_dir():
             return Path(str(res))
     here = Path(__file__).resolve().parents[2] / "fmu_src" / "c"

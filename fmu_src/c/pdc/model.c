@@ -24,8 +24,6 @@ enum { STALE_U = 1u, STALE_V = 2u, STALE_BOX = 4u };
 #define S_MAX(r, k) ((r)[VR_s_max_1 + (k)])
 #define Q_AT(r, i, j) ((r)[VR_Q_1_1 + 4 * (i) + (j)])
 
-size_t model_data_size(void) { return 0; }
-
 void model_reset(Instance *inst) { (void)inst; }
 
 /* sin(phi)/phi, exact at 0 and accurate near it (memberships.sinc). */

@@ -19,8 +19,6 @@
 
 enum { STALE_DERIVATIVES = 1u };
 
-size_t model_data_size(void) { return 0; }
-
 /* The state outputs start at the initial-state parameters (they have no start value of their own). */
 void model_reset(Instance *inst)
 {
