@@ -16,7 +16,7 @@ from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_pa
 from ipoc_cosim.cosim import Master
 from ipoc_cosim.fmu.interface import controller_interface, plant_interface
 from ipoc_cosim.fmu.native import build_native_fmu
-from ipoc_cosim.fmu_build import build_controller_fmu, build_plant_fmu
+from ipoc_cosim.fmu.build import build_controller_fmu, build_plant_fmu
 from ipoc_cosim.paper import paper_designs
 from ipoc_cosim.params import PAPER, STATE_NAMES
 

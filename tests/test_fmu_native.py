@@ -39,11 +39,14 @@ pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc
 
 @pytest.fixture(scope="session")
 def native_fmus(tmp_path_factory, designs) -> dict[str, Path]:
-    """Native plant (paper x0, h_max 1 ms) and the three paper controllers: key -> .fmu."""
-    dest = tmp_path_factory.mktemp("native")
-    out = {"plant": build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3), dest)}
-    for key in CONTROLLERS:
-        out[key] = build_native_fmu(controller_interface(designs[key]), dest)
+    """Native plant (paper x0, h_max 1 ms) and the three paper controllers through the builder's native
+    backend (validated there): key -> .fmu."""
+    from ipoc_cosim.fmu.build import build_all
+
+    out = build_all(tmp_path_factory.mktemp("native"), designs, backend="native")
+    direct = build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3),
+                              tmp_path_factory.mktemp("direct"))
+    assert direct.read_bytes() == out["plant"].read_bytes()   # the builder adds nothing of its own
     return out
 
 
@@ -74,11 +77,13 @@ def _bits(a: float, b: float) -> bool:
 # ---- the archive --------------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_archive_layout_validator_and_fmutool(native_fmus):
-    from ipoc_cosim.fmu_build import fmutool_check
+    from ipoc_cosim.fmu.validate import fmutool_check, validate_fmu as project_checks
 
     for key, path in native_fmus.items():
-        assert validate_fmu(str(path)) == [], key
+        assert validate_fmu(str(path)) == [], key           # fmpy's validator
+        assert project_checks(path) == [], key              # the interface table, the binary for this platform
         assert fmutool_check(path) == [], key
+        assert fmutool_check(path, cli=True) == [], key
         md = read_model_description(str(path))
         assert md.coSimulation is not None and md.modelExchange is not None
         assert md.numberOfEventIndicators == 0
@@ -185,13 +190,22 @@ def test_plant_steps_match_pythonfmu_and_kernel(open_native, open_fmu, designs):
 
 
 @pytest.mark.slow
-def test_plant_derivatives_are_eq4(open_native, designs):
+def test_plant_derivatives_are_eq4(open_native, open_fmu, designs):
     p = designs["theorem2"].params
+    ders = ("der(x_d)", "der(dx_d)", "der(phi)", "der(dphi)")
     nat = open_native("plant").init(x_d0=0.1, dx_d0=0.2, phi0=-0.4, dphi0=2.0)
-    nat.set(u=3.5)
-    got = nat.get("der(x_d)", "der(dx_d)", "der(phi)", "der(dphi)")
+    py = open_fmu("plant").init(x_d0=0.1, dx_d0=0.2, phi0=-0.4, dphi0=2.0)
+    for f in (nat, py):
+        f.set(u=3.5)
     expected = rhs(p, np.array([0.1, 0.2, -0.4, 2.0]), 3.5)
-    assert np.max(np.abs(np.array(got) - expected)) <= 1e-14
+    assert np.max(np.abs(np.array(nat.get(*ders)) - expected)) <= 1e-14
+    assert nat.get(*ders) == py.get(*ders)
+    for f in (nat, py):                                           # and after a step, at the new state
+        f.slave.doStep(0.0, 0.01)
+        f.set(u=-1.0)
+    x = np.array(nat.get(*STATE_NAMES))
+    assert np.max(np.abs(np.array(nat.get(*ders)) - rhs(p, x, -1.0))) <= 1e-14
+    assert nat.get(*ders) == py.get(*ders)
 
 
 @pytest.mark.slow
