@@ -467,3 +467,55 @@ def test_states_show_the_baked_in_initial_state(open_native):
     f.slave.reset()
     f.init()
     assert f.get(*STATE_NAMES) == [float(v) for v in PAPER.x0]
+
+
+def _has_fma() -> bool:
+    try:
+        return " fma " in Path("/proc/cpuinfo").read_text().replace("\n", " ")
+    except OSError:
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _has_fma() or shutil.which("objdump") is None, reason="needs an FMA CPU (Linux) and objdump")
+def test_no_fma_contraction_even_when_the_importer_asks_for_it(native_fmus, designs, tmp_path, monkeypatch):
+    """Rebuilt with -O3 -march=haswell -ffp-contract=fast (a compiler free to fuse a*b+c), the sources still give
+    the kernels' bits, thanks to fp_strict.h; with its pragma removed the same build fuses and the bits differ."""
+    from fmpy.build import build_platform_binary
+
+    cmake_dir, _ = native.find_toolchain()
+    monkeypatch.setenv("PATH", cmake_dir + os.pathsep + os.environ.get("PATH", ""))
+    p = designs["theorem2"].params
+    rng = random.Random(4)
+    cases = [((rng.uniform(-1, 1), rng.uniform(-2, 2), rng.uniform(-1.2, 1.2), rng.uniform(-5, 5)),
+              rng.uniform(-30, 30)) for _ in range(200)]
+
+    def run(strict: bool) -> tuple[bool, bool]:
+        folder = Path(extract(str(native_fmus["plant"]), unzipdir=str(tmp_path / f"plant-{strict}")))
+        shutil.rmtree(folder / "binaries")
+        if not strict:
+            (folder / "sources" / "fp_strict.h").write_text("/* pragma removed */\n")
+        (tmp_path / f"build-{strict}").mkdir()
+        build_platform_binary(folder, tmp_path / f"build-{strict}",
+                              cmake_options={"CMAKE_C_FLAGS:STRING": "-O3 -march=haswell -ffp-contract=fast",
+                                             "CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
+        so = next((folder / "binaries").rglob("*.so"))
+        code = subprocess.run(["objdump", "-d", str(so)], capture_output=True, text=True, check=True).stdout
+        fused = any(op in code for op in ("vfmadd", "vfmsub", "vfnmadd", "vfnmsub"))
+        f = Fmu(native_fmus["plant"], folder, f"fma{strict}")
+        try:
+            f.init()
+            same = True
+            for x, u in cases:
+                f.slave.reset()
+                f.init(**{f"{n}0": v for n, v in zip(STATE_NAMES, x)})
+                f.set(u=u)
+                f.slave.doStep(0.0, 2e-3)
+                same &= f.get(*STATE_NAMES) == list(rk4_step_scalar(p.m0, p.m1, p.l, p.g, x, u, 2e-3, 2))
+        finally:
+            f.free()
+        return fused, same
+
+    assert run(strict=True) == (False, True)
+    fused, same = run(strict=False)
+    assert fused and not same   # the check above can fail: without the pragma the compiler fuses
