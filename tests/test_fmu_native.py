@@ -240,20 +240,21 @@ def test_controller_outputs_match_pythonfmu_and_kernel(open_native, open_fmu, de
 
 
 @pytest.mark.slow
-def test_closed_loop_20s_matches_pythonfmu(native_fmus, built_fmus, designs):
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_closed_loop_20s_matches_pythonfmu(native_fmus, built_fmus, designs, algorithm):
     x0 = x0_parameters(PAPER.x0)
     runs = {}
     for name, fmus in (("native", native_fmus), ("pythonfmu", built_fmus)):
         res = simulate(closed_loop_system(fmus["plant"], fmus["theorem2"], x0), stop_time=20.0, step=1e-3,
-                       progress=False)
+                       algorithm=algorithm, progress=False)
         assert res.status == "completed" and res.steps == 20_000
         cols = trajectory_columns(res.data)
         runs[name] = np.column_stack([cols[n] for n in (*STATE_NAMES, "u")])
     diff = np.max(np.abs(runs["native"] - runs["pythonfmu"]))
-    print(f"20 s closed loop: max |native - pythonfmu| = {diff:.3g}, "
+    print(f"20 s closed loop ({algorithm}): max |native - pythonfmu| = {diff:.3g}, "
           f"bit-identical: {runs['native'].tobytes() == runs['pythonfmu'].tobytes()}")
     assert diff <= 1e-12
-    rk = R.sampled(PAPER.params, designs["theorem2"], PAPER.x0, 20.0, 1e-3)
+    rk = R.sampled(PAPER.params, designs["theorem2"], PAPER.x0, 20.0, 1e-3, semantics=algorithm)
     assert np.max(np.abs(runs["native"][:, :4] - rk.x)) <= 1e-12
 
 
