@@ -106,3 +106,5 @@ def test_valgrind_no_invalid_access_and_no_leak_over_100_cycles(host, fmus):
     assert ("All heap blocks were freed" in proc.stderr
             or re.search(r"definitely lost: 0 bytes in 0 blocks", proc.stderr)), proc.stderr[-4000:]
     assert not re.search(r"(indirectly|possibly) lost: [1-9]", proc.stderr), proc.stderr[-4000:]
+    print("\n".join(re.sub(r"^==\d+== +", "valgrind: ", ln) for ln in proc.stderr.splitlines()
+                    if re.search(r"in use at exit|total heap usage|ERROR SUMMARY|definitely lost", ln)))
