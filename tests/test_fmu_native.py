@@ -520,3 +520,26 @@ def test_no_fma_contraction_even_when_the_importer_asks_for_it(native_fmus, desi
     assert run(strict=True) == (False, True)
     fused, same = run(strict=False)
     assert fused and not same   # the check above can fail: without the pragma the compiler fuses
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("key", ("plant", *CONTROLLERS))
+def test_cross_check_artefacts_of_the_native_fmus(native_fmus, key):
+    """The build writes <Model>_ref.opt/_in.csv/_ref.csv beside the native FMUs too (references from the design
+    core); fmpy's simulate_fmu reruns each native FMU on them: the cross-check band rule and 1e-9 (as the
+    pythonfmu FMUs in tests/test_crosscheck.py)."""
+    import warnings
+
+    from ipoc_cosim.fmu.crosscheck import read_crosscheck
+
+    fmu = native_fmus[key]
+    opts, inputs, ref = read_crosscheck(fmu.parent, fmu.stem)
+    res = simulate_fmu(str(fmu), fmi_type="CoSimulation", start_time=opts["StartTime"], stop_time=opts["StopTime"],
+                       output_interval=opts["StepSize"], relative_tolerance=opts["RelTol"], input=inputs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from fmpy.cross_check import validate_result
+        assert validate_result(res, ref, opts["StartTime"], opts["StopTime"]) is None
+    assert len(res) == len(ref)
+    for name in ref.dtype.names[1:]:
+        assert np.max(np.abs(res[name].astype(float) - ref[name])) <= 1e-9, name
