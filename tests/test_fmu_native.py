@@ -543,3 +543,19 @@ def test_cross_check_artefacts_of_the_native_fmus(native_fmus, key):
     assert len(res) == len(ref)
     for name in ref.dtype.names[1:]:
         assert np.max(np.abs(res[name].astype(float) - ref[name])) <= 1e-9, name
+
+
+@pytest.mark.slow
+def test_libcosim_runs_the_native_fmus_like_our_jacobi_master(native_fmus):
+    pytest.importorskip("libcosimpy")
+    from ipoc_cosim.interop import libcosim
+
+    if not libcosim.available():
+        pytest.skip("libcosim is not available here")
+    system = closed_loop_system(native_fmus["plant"], native_fmus["theorem2"], x0_parameters(PAPER.x0))
+    lc = libcosim.run_system(system, 20.0, step=1e-3)
+    jac = simulate(system, 20.0, step=1e-3, algorithm="jacobi", progress=False)
+    assert lc.status == "completed" and lc.steps == 20_000
+    dev = {c: float(np.max(np.abs(lc[c] - jac[c]))) for c in jac.columns if c != "time"}
+    print(f"libcosim vs our Jacobi master on the native FMUs: max deviation {max(dev.values()):.3g}")
+    assert max(dev.values()) <= 1e-9, dev
