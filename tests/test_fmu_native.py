@@ -413,7 +413,7 @@ def test_controller_tunable_gains_and_bound_checks(open_native, designs):
     f.slave.reset()
     f.init()
     expect_error(f.slave.setString, f.vr(["theorem"]), ["lqr"])
-    assert "theorem is" in _last_error(f)
+    assert "theorem is a constant and cannot be set" in _last_error(f)
     f.slave.reset()
     f.init()
     assert f.slave.getString(f.vr(["theorem", "variant"])) == [b"theorem2", b"exact"] or \
@@ -576,3 +576,59 @@ def test_ssp_export_of_the_native_closed_loop(native_fmus, built_fmus, tmp_path)
         direct = simulate(system, 2.0, step=1e-3, progress=False)
         assert max(float(np.max(np.abs(results[name][c] - direct[c]))) for c in direct.columns) == 0.0
     assert all(np.array_equal(results["native"][c], results["pythonfmu"][c]) for c in results["native"].columns)
+
+
+@pytest.mark.slow
+def test_model_exchange_call_sequence_and_errors(native_fmus, native_unzipped, designs):
+    """The ME interface driven by hand: states and derivatives are eq. (4); wrong sizes and states are errors."""
+    from ctypes import byref, c_double
+
+    import fmpy as _fmpy
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import (FMU2Model, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.logging import addLoggerProxy
+
+    p = designs["theorem2"].params
+    md = read_model_description(str(native_fmus["plant"]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    logs: list[str] = []
+    fmu = FMU2Model(guid=md.guid, unzipDirectory=str(native_unzipped["plant"]),
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="me")
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: logs.append(msg.decode()))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_fmpy.calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(_fmpy.free)
+    addLoggerProxy(byref(cb))                                     # formats the printf-style message
+    fmu.instantiate(callbacks=cb)
+    try:
+        x, dx = (c_double * 4)(), (c_double * 4)()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([vr["u"]], [1.5])
+        fmu.exitInitializationMode()
+        with pytest.raises(FMICallException):                     # event mode: states are set in CT mode
+            fmu.setContinuousStates(x, 4)
+        assert "fmi2SetContinuousStates: not allowed in state event mode" in logs[-1]
+        fmu.reset()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([vr["u"]], [1.5])
+        fmu.exitInitializationMode()
+        assert fmu.newDiscreteStates()[0] is False                 # no discrete states: converged
+        fmu.enterContinuousTimeMode()
+        fmu.getContinuousStates(x, 4)
+        assert list(x) == [float(v) for v in PAPER.x0]
+        x[:] = [0.2, -0.1, 0.3, 0.7]
+        fmu.setContinuousStates(x, 4)
+        fmu.setTime(0.5)
+        fmu.getDerivatives(dx, 4)
+        assert list(dx) == list(rhs(p, np.array([0.2, -0.1, 0.3, 0.7]), 1.5))
+        assert fmu.completedIntegratorStep() == (False, False)
+        assert fmu.getReal([vr["phi"]]) == [0.3]                    # the states are the outputs
+        with pytest.raises(FMICallException):
+            fmu.getDerivatives(dx, 3)
+        assert "nx = 3, this FMU has 4 continuous states" in logs[-1]
+    finally:
+        fmu.fmi2FreeInstance(fmu.component)
+        fmu.freeLibrary()

@@ -159,7 +159,8 @@ static fmi2Status settable(Instance *inst, const char *function, const VariableI
         return fmi2OK;
     }
     if (v->causality != CAUSALITY_PARAMETER || v->variability == VARIABILITY_CONSTANT) {
-        const char *what = v->causality == CAUSALITY_OUTPUT ? "an output"
+        const char *what = v->variability == VARIABILITY_CONSTANT ? "a constant"
+                           : v->causality == CAUSALITY_OUTPUT ? "an output"
                            : v->causality == CAUSALITY_LOCAL ? "a computed local variable"
                                                               : "not settable";
         return instance_fail(inst, "%s: %s is %s and cannot be set", function, v->name, what);
@@ -728,6 +729,8 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
     if (nx != (size_t)N_STATES)
         return instance_fail(inst, "fmi2GetNominalsOfContinuousStates: nx = %zu, this FMU has %d continuous "
                              "states", nx, N_STATES);
+    if (nx > 0 && x_nominal == NULL)
+        return instance_fail(inst, "fmi2GetNominalsOfContinuousStates: x_nominal must not be NULL");
     for (size_t i = 0; i < nx; ++i)
         x_nominal[i] = 1.0;
     return fmi2OK;
