@@ -5,12 +5,18 @@ per run (median of ``--repeats``). Run: ``.venv/bin/python -m bench.native_compa
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 
+import fmpy
 import numpy as np
+from fmpy import read_model_description
 
 from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_parameters
 from ipoc_cosim.cosim import Master
@@ -19,6 +25,37 @@ from ipoc_cosim.fmu.native import build_native_fmu
 from ipoc_cosim.fmu.build import build_controller_fmu, build_plant_fmu
 from ipoc_cosim.paper import paper_designs
 from ipoc_cosim.params import PAPER, STATE_NAMES
+
+
+HOST = Path(__file__).resolve().parents[1] / "tests" / "c_host" / "native_host.c"
+
+
+def c_host_seconds(plant: Path, ctrl: Path, folder: Path, repeats: int) -> float | None:
+    """Median wall time (s) of tests/c_host/native_host.c running the 20 s loop (plain C, through FMI), or None
+    when there is no C compiler or this is not Linux."""
+    cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+    if cc is None or sys.platform != "linux":
+        return None
+    exe = folder / "native_host"
+    subprocess.run([cc, "-std=c99", "-O2", "-o", str(exe), str(HOST), f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+                    "-ldl"], check=True)
+    libs = []
+    for fmu in (plant, ctrl):
+        md = read_model_description(str(fmu))
+        with zipfile.ZipFile(fmu) as zf:
+            zf.extractall(folder / fmu.stem)
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        libs.append((folder / fmu.stem / "binaries" / "linux64" / f"{fmu.stem}.so", md.guid, vr))
+    (pl, pg, pv), (cl, cg, cv) = libs
+    args = [str(exe), str(pl), pg, str(cl), cg, "1", "20000", "0.001", *(repr(float(v)) for v in PAPER.x0),
+            *(str(pv[n]) for n in ("u", "x_d", "dx_d", "phi", "dphi", "x_d0", "dx_d0", "phi0", "dphi0")),
+            *(str(cv[n]) for n in ("x_d", "dx_d", "phi", "dphi", "u"))]
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run(args, check=True, capture_output=True, env={})
+        walls.append(time.perf_counter() - t0)
+    return statistics.median(walls)
 
 
 def main() -> None:
@@ -43,6 +80,7 @@ def main() -> None:
             cols = trajectory_columns(res.data)
             runs[name] = np.column_stack([cols[n] for n in (*STATE_NAMES, "u")])
             times[name] = statistics.median(walls)
+        host = c_host_seconds(native[0], native[1], Path(tmp), args.repeats)
     diff = float(np.max(np.abs(runs["native"] - runs["pythonfmu"])))
     print(f"native build (plant + controller): {t_build:.2f} s")
     print(f"20 s closed loop, 20000 steps: max |native - pythonfmu| = {diff:.3g}; "
@@ -50,6 +88,9 @@ def main() -> None:
     for name, t in times.items():
         print(f"  {name:9s}: {t:.3f} s per run ({t / 20000 * 1e6:.1f} us per step)")
     print(f"  speed-up native vs pythonfmu: {times['pythonfmu'] / times['native']:.2f}x")
+    if host is not None:
+        print(f"  the same loop in the plain C host (tests/c_host/native_host.c, process start included): "
+              f"{host:.3f} s ({host / 20000 * 1e6:.2f} us per step)")
 
 
 if __name__ == "__main__":
