@@ -42,6 +42,7 @@ def host(tmp_path_factory) -> Path:
     assert proc.returncode == 0, proc.stderr
     ldd = subprocess.run(["ldd", str(exe)], capture_output=True, text=True).stdout
     assert "python" not in ldd.lower(), ldd       # the host links no Python
+    assert "libm." not in ldd, ldd                # nor libm: the FMU binaries bring it (NEEDED)
     return exe
 
 
@@ -108,3 +109,31 @@ def test_valgrind_no_invalid_access_and_no_leak_over_100_cycles(host, fmus):
     assert not re.search(r"(indirectly|possibly) lost: [1-9]", proc.stderr), proc.stderr[-4000:]
     print("\n".join(re.sub(r"^==\d+== +", "valgrind: ", ln) for ln in proc.stderr.splitlines()
                     if re.search(r"in use at exit|total heap usage|ERROR SUMMARY|definitely lost", ln)))
+
+
+def test_a_rebuild_without_libm_is_what_the_shipped_binary_avoids(host, fmus, tmp_path, monkeypatch):
+    """fmpy's CMake project links no libm: a binary rebuilt with its defaults leaves sin/cos to the host, and this
+    host (no libm) cannot load it; the shipped binary names libm itself. Importers: link libm (buildDescription's
+    Library element says so)."""
+    import os
+
+    from fmpy import extract
+    from fmpy.build import build_platform_binary
+
+    from ipoc_cosim.fmu import native
+
+    cmake_dir, _ = native.find_toolchain()
+    monkeypatch.setenv("PATH", cmake_dir + os.pathsep + os.environ.get("PATH", ""))
+    lib, guid, _ = fmus["plant"]
+    folder = lib.parents[2]
+    copy = Path(extract(str(folder.parent / "IpocPlant.fmu"), unzipdir=str(tmp_path / "plain")))
+    shutil.rmtree(copy / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(copy, tmp_path / "build")
+    plain = copy / "binaries" / "linux64" / "IpocPlant.so"
+    args = _args(host, fmus, 1, 10, (0.0, 0.0, 0.5, 0.0))
+    args[1] = str(plain)
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=60, env={})
+    assert proc.returncode == 3 and "undefined symbol" in proc.stderr, proc.stderr
+    args[1] = str(lib)
+    assert subprocess.run(args, capture_output=True, text=True, timeout=60, env={}).returncode == 0
