@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
 from .bundling import content_guid, write_zip
+from .errors import FmuBuildError
 from .interface import DEFAULT_EXPERIMENT, Interface, Variable
 from .model_description import model_description_xml
 
@@ -61,7 +62,7 @@ _PLACEHOLDER_GUID = "{00000000-0000-0000-0000-000000000000}"
 _BUILD_LOCK = threading.Lock()  # the build redirects the process's stdout/stderr and may extend PATH
 
 
-class NativeBuildError(RuntimeError):
+class NativeBuildError(FmuBuildError):
     """A native FMU cannot be built here (no C compiler, no cmake, or the build failed); one-line message."""
 
 
