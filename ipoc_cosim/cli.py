@@ -237,7 +237,7 @@ def _solve(args, model, x0, lam, solver):
 
 def cmd_build(args) -> int:
     from .design import Design
-    from .fmu.build import build_all
+    from .fmu.build import NATIVE_SUBDIR, build_all
     from .fmu.interface import PLANT_MODEL_NAME, controller_model_name
     from .paper import paper_designs
 
@@ -265,11 +265,13 @@ def cmd_build(args) -> int:
             designs[key], models[model] = d, p
     else:
         designs = paper_designs(args.model or "exact", params=_params(args))
-    built = build_all(args.out, designs)
+    built = build_all(args.out, designs, backend=args.backend)
+    width = max(10, *map(len, built))
     for name, path in built.items():
-        line = f"{name:10s} {path}"
-        if name in designs:
-            d = designs[name]
+        line = f"{name:{width}s} {path}"
+        key = name.removeprefix(f"{NATIVE_SUBDIR}/")
+        if key in designs:
+            d = designs[key]
             extra = [f"alpha={d.alpha:g}" if d.alpha is not None else "", f"lambda={d.lam:g}" if d.lam else "",
                      f"mu={d.mu:g}" if d.mu is not None else "", "region" if d.region else "",
                      f"certificate margin {d.certificate.min_margin:.2e}"]
@@ -450,6 +452,8 @@ def _version() -> str:
 # ---- parser ----------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
+    from .fmu.build import BACKENDS, DEFAULT_BACKEND, NATIVE_SUBDIR
+
     p = CliParser(prog="ipoc-cosim", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks (also accepted after the command)")
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -479,6 +483,9 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="build the plant FMU and controller FMUs (same as build_fmu.py)")
     b.add_argument("--design", action="append", help="Design JSON file (repeatable); default: the paper's designs")
     b.add_argument("--out", "-o", default="build/fmu", help="output folder (default build/fmu)")
+    b.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
+                   help=f"pythonfmu (default; needs only pip), native (C99, loads in any FMI importer; needs a C "
+                        f"compiler; FMUs in OUT/{NATIVE_SUBDIR}/) or both")
     _add_plant_args(b)
     b.set_defaults(func=cmd_build)
 

@@ -23,11 +23,13 @@ from ..params import PAPER, Params
 from .errors import FmuBuildError
 from .interface import Interface, check_model_name, controller_interface, controller_model_name, plant_interface
 
-__all__ = ["BACKENDS", "NATIVE_SUBDIR", "Backend", "build_fmu", "build_plant_fmu", "build_controller_fmu",
-           "build_all"]
+__all__ = ["BACKENDS", "DEFAULT_BACKEND", "NATIVE_SUBDIR", "Backend", "build_fmu", "build_plant_fmu",
+           "build_controller_fmu", "build_all", "native_unavailable"]
 
 Backend = Literal["pythonfmu", "native", "both"]
 BACKENDS: tuple[str, ...] = ("pythonfmu", "native", "both")
+#: What ``ipoc-cosim build`` builds unless told: the backend that needs nothing beyond pip (docs/backends.md).
+DEFAULT_BACKEND = "pythonfmu"
 #: Sub-folder of dest_dir the native FMUs go to (their names are the pythonfmu FMUs').
 NATIVE_SUBDIR = "native"
 
@@ -46,6 +48,26 @@ def _native_builder():
     except ImportError as exc:
         raise FmuBuildError(f"the native FMU backend is not available in this installation ({exc})") from None
     return build_native_fmu
+
+
+def _check_toolchain() -> None:
+    """The native backend's ``find_toolchain`` (NativeBuildError naming a missing C compiler or cmake)."""
+    import importlib
+
+    check = getattr(importlib.import_module(".native", __package__), "find_toolchain", None)
+    if check is not None:
+        check()
+
+
+def native_unavailable() -> str | None:
+    """Why the native backend cannot build here (one line: the module, a C compiler or cmake missing), or
+    None when it can."""
+    try:
+        _native_builder()
+        _check_toolchain()
+    except (ImportError, RuntimeError) as exc:
+        return str(exc)
+    return None
 
 
 def build_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *, backend: str = "pythonfmu",
@@ -132,7 +154,8 @@ def build_all(dest_dir: "str | os.PathLike[str]", designs: Mapping[str, Design],
     controllers = {key: controller_interface(design, names[key]) for key, design in designs.items()}
     backends = ("pythonfmu", "native") if backend == "both" else (backend,)
     if "native" in backends:
-        _native_builder()  # an unavailable backend fails before anything is built
+        _native_builder()  # an unavailable backend (module, C compiler, cmake) fails before anything is built
+        _check_toolchain()
 
     out: dict[str, Path] = {}
     for b in backends:
