@@ -2,6 +2,11 @@
 co-simulate each controller FMU with the plant FMU, compare with the sampled-data reference, and write
 CSV logs, ``summary.json`` and figures 2–6.
 
+The pythonfmu FMUs are the run's FMUs (CSV logs, figures, metrics). The native (C) FMUs of the same designs
+are built too (``fmu/native/``) and co-simulated the same way; the summary reports the largest difference
+between the two backends' logs per design. Without a C compiler (or cmake) the native part is skipped and
+the summary says why (docs/backends.md).
+
 The wiring itself lives in :mod:`ipoc_cosim.closed_loop` (the master knows only FMI).
 """
 from __future__ import annotations
@@ -22,7 +27,8 @@ from .atomic import atomic_write_text, check_output_dir
 from .closed_loop import PLANT, assess, closed_loop_system, trajectory_columns, x0_parameters
 from .cosim import count_steps, simulate
 from .design import Design
-from .fmu.build import build_all
+from .fmu.build import NATIVE_SUBDIR, build_all, native_unavailable
+from .fmu.errors import FmuBuildError
 from .metrics import metrics
 from .paper import REPORTED, paper_designs
 from .params import PAPER, STATE_NAMES, Params
@@ -39,6 +45,17 @@ def compare(cols: Mapping[str, np.ndarray], ref: reference.Trajectory) -> dict[s
     dev["u"] = float(np.max(np.abs(cols["u"] - ref.u)))
     dev["states"] = max(dev[n] for n in STATE_NAMES)
     return dev
+
+
+def backend_difference(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
+    """Largest |a − b| over two master logs (structured arrays) of one system run by two backends: per logged
+    column, over all of them ("max"), and whether the logs are bit-identical. ValueError if the logs do not
+    have the same columns and rows."""
+    if a.dtype.names != b.dtype.names or a.shape != b.shape:
+        raise ValueError("the two backends' logs have different columns or lengths")
+    per = {n: float(np.max(np.abs(a[n].astype(float) - b[n].astype(float)), initial=0.0))
+           for n in a.dtype.names if n != "time"}
+    return {"max": max(per.values(), default=0.0), "columns": per, "bit_identical": a.tobytes() == b.tobytes()}
 
 
 def _finite(v: float) -> float | None:
@@ -61,8 +78,11 @@ def check_horizon(stop_time: float, step: float) -> int:
 def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_time: float = 20.0,
               step: float = 1e-3, algorithm: str = "gauss-seidel", params: Params | None = None,
               designs: Mapping[str, Design] | None = None, progress: bool | None = None,
-              report: Callable[[str], None] | None = None) -> dict[str, Any]:
+              report: Callable[[str], None] | None = None, native: bool = True) -> dict[str, Any]:
     """Run the paper's experiment end to end; returns the summary written to ``out_dir/summary.json``.
+
+    ``native``: also build the native FMUs and co-simulate them (skipped, with the reason in the summary's
+    ``native`` entry, when they cannot be built here).
 
     The algorithm, the horizon (:func:`check_horizon`) and ``out_dir`` are checked before any design work.
     The run writes into a temporary folder beside ``out_dir`` and moves its files in only when it has
@@ -79,7 +99,7 @@ def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_ti
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.run-", dir=parent))
     try:
         summary = _run_into(work, variant, stop_time, step, algorithm, params, designs, progress,
-                            report or (lambda line: None))
+                            report or (lambda line: None), native)
     except BaseException as exc:
         partial = parent / f"{out.name}.partial"
         shutil.rmtree(partial, ignore_errors=True)
@@ -129,7 +149,7 @@ def _move_in(work: Path, out: Path) -> None:
 
 def _run_into(out: Path, variant: str, stop_time: float, step: float, algorithm: str, params: Params | None,
               designs: Mapping[str, Design] | None, progress: bool | None,
-              report: Callable[[str], None]) -> dict[str, Any]:
+              report: Callable[[str], None], native: bool = True) -> dict[str, Any]:
     t0 = time.perf_counter()
     if designs is None:
         report("run: designing theorem1, theorem2 (LMIs) and the LQR baseline ...")
@@ -139,6 +159,7 @@ def _run_into(out: Path, variant: str, stop_time: float, step: float, algorithm:
     fmus = build_all(out / "fmu", designs)
     t_build = time.perf_counter() - t0 - t_design
     report(f"run: FMUs built in {t_build:.1f} s")
+    native_fmus, native_info = _build_native(out / "fmu", designs, native, report)
     plant_params = params or PAPER.params
     runs: dict[str, dict[str, np.ndarray]] = {}
     summary: dict[str, Any] = {"variant": variant, "g": plant_params.g, "stop_time": stop_time, "step": step,
@@ -155,6 +176,8 @@ def _run_into(out: Path, variant: str, stop_time: float, step: float, algorithm:
                 exc.args = (f"design {name}: {exc.args[0]}",) + tuple(exc.args[1:])
             raise
         result = assess(result)
+        native_run = _cosim_native(native_fmus, name, result.data, stop_time, step, algorithm, progress, report,
+                                   out)
         cols = trajectory_columns(result.data)
         runs[name] = cols
         sem = ALGORITHM_SEMANTICS[algorithm]
@@ -176,13 +199,63 @@ def _run_into(out: Path, variant: str, stop_time: float, step: float, algorithm:
             "left_box": bool(np.any(cols.get("in_box", np.ones(1)) < 0.5)),
             "csv": f"{name}.csv", "fmu": str(Path(fmus[name]).relative_to(out)),
             "cosim_wall_time": result.wall_time, "macro_steps": result.steps,
+            "native": native_run,
         }
     report("run: figures ...")
     figures = plot_runs(runs, out, title_suffix=f" ({variant} T–S model, g = {plant_params.g:g} m/s²)")
     summary["figures"] = [p.name for p in figures]
-    summary["times"] = {"design": t_design, "build": t_build, "total": time.perf_counter() - t0}
+    if native_info["status"] == "completed":
+        native_info["max_difference_vs_pythonfmu"] = max(d["native"]["max_difference_vs_pythonfmu"]
+                                                         for d in summary["designs"].values())
+    summary["native"] = native_info
+    summary["times"] = {"design": t_design, "build": t_build, "build_native": native_info.pop("build_time", 0.0),
+                        "total": time.perf_counter() - t0}
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary
+
+
+def _build_native(dest: Path, designs: Mapping[str, Design], wanted: bool,
+                  report: Callable[[str], None]) -> tuple[dict[str, Path] | None, dict[str, Any]]:
+    """The native FMUs of ``designs`` in ``dest/native/`` and the summary's ``native`` entry; (None, skipped
+    with the reason) when not wanted or they cannot be built here."""
+    why = "not asked for (native=False)" if not wanted else native_unavailable()
+    if why is None:
+        report(f"run: building the {len(designs) + 1} native FMUs ...")
+        t0 = time.perf_counter()
+        try:
+            fmus = build_all(dest, designs, backend="native")
+        except FmuBuildError as exc:  # NativeBuildError included: the compiler or cmake failed
+            why = str(exc).strip().splitlines()[0]
+        else:
+            t = time.perf_counter() - t0
+            report(f"run: native FMUs built in {t:.1f} s")
+            return fmus, {"status": "completed", "reason": None, "build_time": t,
+                          "plant_fmu": str(fmus["plant"].relative_to(dest.parent))}
+    shutil.rmtree(dest / NATIVE_SUBDIR, ignore_errors=True)
+    report(f"run: native FMUs skipped: {why}")
+    return None, {"status": "skipped", "reason": why}
+
+
+def _cosim_native(fmus: Mapping[str, Path] | None, name: str, reference_log: np.ndarray, stop_time: float,
+                  step: float, algorithm: str, progress: bool | None, report: Callable[[str], None],
+                  out: Path) -> dict[str, Any] | None:
+    """Co-simulate design ``name`` on the native FMUs as the pythonfmu run was, and compare the logs."""
+    if fmus is None:
+        return None
+    report(f"run: co-simulating {name} on the native FMUs ...")
+    system = closed_loop_system(fmus["plant"], fmus[name], x0_parameters(PAPER.x0))
+    try:
+        result = assess(simulate(system, stop_time=stop_time, step=step, algorithm=algorithm,
+                                 log_inputs=(f"{PLANT}.u",), progress=progress,
+                                 progress_label=f"co-simulation {name} (native)"))
+    except BaseException as exc:
+        if exc.args and isinstance(exc.args[0], str):
+            exc.args = (f"design {name} (native FMUs): {exc.args[0]}",) + tuple(exc.args[1:])
+        raise
+    diff = backend_difference(result.data, reference_log)
+    return {"status": result.status, "fmu": str(Path(fmus[name]).relative_to(out)),
+            "max_difference_vs_pythonfmu": diff["max"], "bit_identical": diff["bit_identical"],
+            "max_difference_by_column": diff["columns"], "cosim_wall_time": result.wall_time}
 
 
 def format_table(summary: Mapping[str, Any]) -> str:
@@ -190,14 +263,24 @@ def format_table(summary: Mapping[str, Any]) -> str:
     def f(v, unit=""):
         return "—" if v is None else f"{v:.3g}{unit}"
 
+    def native(d):
+        n = d.get("native")
+        if not n:
+            return "skipped"
+        return "0 (bit-identical)" if n["bit_identical"] else f"{n['max_difference_vs_pythonfmu']:.1e}"
+
     lines = ["| design | peak abs x_d | paper | x_d settles | paper | phi settles | paper | peak abs u | "
-             "max state dev. vs sampled ref. (RK4 / solve_ivp) | vs continuous ref.: x_d, phi |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "max state dev. vs sampled ref. (RK4 / solve_ivp) | vs continuous ref.: x_d, phi | "
+             "native − pythonfmu FMUs, max abs |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, d in summary["designs"].items():
         m, rep, dev = d["metrics"], d["paper_reported"] or {}, d["max_deviation_from_reference"]
         lines.append(f"| {name} | {f(m['peak_xd'], ' m')} | {f(rep.get('peak_xd'), ' m')} | "
                      f"{f(m['settle_xd'], ' s')} | {f(rep.get('settle_xd'), ' s')} | {f(m['settle_phi'], ' s')} | "
                      f"{f(rep.get('settle_phi'), ' s')} | {f(m['peak_u'], ' N')} | "
                      f"{dev['sampled_rk4']['states']:.1e} / {dev['sampled_solve_ivp']['states']:.1e} | "
-                     f"{dev['continuous']['x_d']:.1e} m, {dev['continuous']['phi']:.1e} rad |")
+                     f"{dev['continuous']['x_d']:.1e} m, {dev['continuous']['phi']:.1e} rad | {native(d)} |")
+    info = summary.get("native") or {}
+    if info.get("status") == "skipped":
+        lines.append(f"\nnative FMUs skipped: {info['reason']}")
     return "\n".join(lines)
