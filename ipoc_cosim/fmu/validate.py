@@ -3,7 +3,10 @@ this platform, the pythonfmu-specific resources (pythonfmu FMUs only), and fmu-m
 
 :func:`validate_fmu` returns the problems found as one-line strings (empty list: none), as
 ``fmpy.validation`` does. Without an interface it infers the one an FMU built here would have from the FMU's
-own start values (the plant's parameters, a controller's gains and metadata) and compares everything else.
+own start values (the plant's parameters, a controller's gains and metadata) and compares everything else;
+then a controller FMU with its design JSON beside it (``PdcTheorem2.fmu`` → ``PdcTheorem2.json``, as ``build``
+writes it) must carry that design's gains, bounds and Q, with the certificate holding at the baked gains
+(:func:`ipoc_cosim.certify.check_baked_gains`, :func:`baked_gains_problems`).
 """
 from __future__ import annotations
 
@@ -23,7 +26,8 @@ from .interface import (DEFAULT_EXPERIMENT, PLANT_MODEL_NAME, STATE_NAMES, Inter
                         plant_interface)
 from .model_description import start_text
 
-__all__ = ["validate_fmu", "interface_of", "compare_with_interface", "platform_binary", "fmutool_check"]
+__all__ = ["validate_fmu", "interface_of", "compare_with_interface", "baked_gains_problems", "platform_binary",
+           "fmutool_check"]
 
 _CLASS_LINE = re.compile(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", re.M)  # what pythonfmu's C++ loader looks for
 
@@ -44,7 +48,8 @@ def validate_fmu(path: "str | os.PathLike[str]", interface: Interface | None = N
     checks needsExecutionTool="false", the DefaultExperiment 0-20 s / 1 ms, a binary for this platform for each
     of CoSimulation and ModelExchange, and, for a pythonfmu FMU (``resources/slavemodule.txt``), the slave module
     and class its loader looks for and the bundled kernel package and support module (named by the hash of
-    their content).
+    their content). Without ``interface``, also :func:`baked_gains_problems` (a controller FMU against the
+    design JSON beside it); with one, the start values are compared with the interface's instead.
     """
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu as fmpy_validate
@@ -86,6 +91,7 @@ def validate_fmu(path: "str | os.PathLike[str]", interface: Interface | None = N
         except ValueError as exc:
             return problems + [str(exc)]
         problems += compare_with_interface(md, interface, starts=False)
+        problems += baked_gains_problems(path, md)
     else:
         problems += compare_with_interface(md, interface, starts=True)
     if "resources/slavemodule.txt" in names:
@@ -136,6 +142,41 @@ def interface_of(md: Any) -> Interface:
                                                 dphi_max=real("dphi_max", 1.0), metadata=meta)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"controller FMU: {exc}") from None
+
+
+_CLAIMS = ("alpha", "lambda", "mu", "certificate_margin", "m0", "m1", "phi_max", "dphi_max")
+
+
+def baked_gains_problems(path: "str | os.PathLike[str]", md: Any) -> list[str]:
+    """What contradicts the design JSON beside a controller FMU (``certify.design_file_for``) in the gains
+    K (16, 4), bounds s_min/s_max (4, 2), Q (4, 4) and metadata baked into the FMU's start values (``md``:
+    fmpy's model description): :func:`ipoc_cosim.certify.check_baked_gains`, one line each, prefixed with the
+    JSON's name. [] for the plant, for a controller without a design JSON beside it, or when the baked values
+    are incomplete (the interface comparison reports those)."""
+    from ..certify import check_baked_gains, design_file_for
+    from ..design import Design
+
+    by_name = {v.name: v for v in md.modelVariables}
+    u = by_name.get("u")
+    json_path = design_file_for(path)
+    if u is None or u.causality != "output" or json_path is None:
+        return []
+    start = _starts(md)
+    try:
+        K = [[float(start[f"K[{r},{c}]"]) for c in range(1, 5)] for r in range(1, 17)]
+        bounds = [[float(start[f"s_min[{k}]"]), float(start[f"s_max[{k}]"])] for k in range(1, 5)]
+        Q = [[float(start[f"Q[{i},{j}]"]) for j in range(1, 5)] for i in range(1, 5)]
+        claims: dict[str, Any] = {n: float(start[n]) for n in _CLAIMS if start.get(n) is not None}
+    except (KeyError, TypeError, ValueError):
+        return []
+    if "region" in start:
+        claims["region"] = start["region"] in (True, "true", "1")
+    claims.update({n: str(start[n]) for n in ("theorem", "variant") if start.get(n) is not None})
+    try:
+        design = Design.load(json_path)
+    except ValueError as exc:
+        return [f"{json_path.name} (the design beside the FMU) cannot be loaded: {exc}"]
+    return [f"{json_path.name}: {p}" for p in check_baked_gains(K, Q, bounds, design, claims)]
 
 
 def _start_text(v: Any) -> str | None:
