@@ -2,10 +2,14 @@
 
 Peers in one run: our master (Gauss–Seidel, Jacobi), libcosim on the same FMUs, an in-process loop that
 calls the same kernel code the FMUs carry without FMI (and does the same work per step: u, V, in_box,
-RK4, one logged row), and the scipy references (sampled-data with solve_ivp per step, continuous).
+RK4, one logged row), and the scipy references (sampled-data with solve_ivp per step, continuous). With the
+native (C) FMUs of the same designs: our master and libcosim on them, and a C loop of the same kernels through
+FMI (``tests/c_host/native_host.c``, timed by :func:`bench.native_compare.c_host_seconds`: the physical limit).
 """
 from __future__ import annotations
 
+import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -21,6 +25,10 @@ from ipoc_cosim.plant import rk4_step_scalar, substeps
 
 STOP, STEP = 20.0, 1e-3
 N = round(STOP / STEP)
+#: issue 10's targets for our master on the native FMUs: ≥ 2× its rate on the pythonfmu FMUs, ≥ 0.7× the
+#: in-process Python loop's rate.
+TARGET_NATIVE_VS_PYTHONFMU, TARGET_NATIVE_VS_IN_PROCESS = 2.0, 0.7
+C_LOOPS = 20  # loops of the C host in one process: (t(C_LOOPS) - t(1)) / (C_LOOPS - 1) is one loop, no start-up
 
 
 def in_process_loop(design, x0=PAPER.x0, stop: float = STOP, h: float = STEP) -> np.ndarray:
@@ -83,27 +91,65 @@ def fmi_call_floor(controller_fmu: Path, n: int = 20_000) -> float:
     return dt
 
 
-def run(fmus: dict[str, Path], designs: dict, repeats: int = 5) -> dict:
-    d = designs["theorem2"]
-    system = closed_loop_system(fmus["plant"], fmus["theorem2"], x0_parameters(PAPER.x0))
-    out: dict = {"macro_steps": N, "step": STEP}
+def _masters(system, repeats: int, out: dict, prefix: str = "") -> None:
     for alg in ("gauss-seidel", "jacobi"):
         with Master(system, step=STEP, algorithm=alg) as m:
             m.run(0.1, progress=False)                     # warm: extraction/instantiation not timed
-            out[f"master_{alg}"], out[f"master_{alg}_all"] = _best_rate(lambda m=m: m.run(STOP, progress=False),
-                                                                          repeats)
-    out["in_process"], out["in_process_all"] = _best_rate(lambda: in_process_loop(d), repeats)
+            out[f"{prefix}master_{alg}"], out[f"{prefix}master_{alg}_all"] = _best_rate(
+                lambda m=m: m.run(STOP, progress=False), repeats)
+
+
+def _libcosim(system, repeats: int, out: dict, prefix: str = "") -> None:
     try:
         from ipoc_cosim.interop import libcosim
     except ImportError as exc:                              # libcosimpy missing: say so in the table
-        out["libcosim"] = None
-        out["libcosim_note"] = f"not run: {exc}"
+        out[f"{prefix}libcosim"] = None
+        out[f"{prefix}libcosim_note"] = f"not run: {exc}"
+        return
+    if libcosim.available():
+        out[f"{prefix}libcosim"], out[f"{prefix}libcosim_all"] = _best_rate(
+            lambda: libcosim.run_system(system, STOP, step=STEP), max(3, repeats // 2), own_clock=True)
     else:
-        if libcosim.available():
-            out["libcosim"], out["libcosim_all"] = _best_rate(
-                lambda: libcosim.run_system(system, STOP, step=STEP), max(3, repeats // 2), own_clock=True)
-        else:
-            out["libcosim"], out["libcosim_note"] = None, "not run: libcosimpy is not installed"
+        out[f"{prefix}libcosim"], out[f"{prefix}libcosim_note"] = None, "not run: libcosimpy is not installed"
+
+
+def c_loop_rate(plant: Path, controller: Path, repeats: int) -> tuple[float | None, str | None]:
+    """Macro steps/s of the C host's Gauss–Seidel loop on the native FMUs, process start-up subtracted
+    ((t(C_LOOPS) - t(1)) / (C_LOOPS - 1), medians of ``repeats``); (None, why) when it cannot run here."""
+    from .native_compare import c_host_seconds
+
+    with tempfile.TemporaryDirectory() as tmp:
+        one = c_host_seconds(plant, controller, Path(tmp), repeats, loops=1)
+        if one is None:
+            return None, "not run: needs Linux and a C compiler"
+        many = c_host_seconds(plant, controller, Path(tmp), repeats, loops=C_LOOPS)
+    per_loop = (many - one) / (C_LOOPS - 1)
+    return (N / per_loop if per_loop > 0 else None), None
+
+
+def run(fmus: dict[str, Path], designs: dict, repeats: int = 5, native: dict[str, Path] | None = None,
+        native_note: str | None = None) -> dict:
+    """The rows above; ``native``: the native FMUs of the same designs ("plant", "theorem2"), else
+    ``native_note`` says why there are none."""
+    d = designs["theorem2"]
+    system = closed_loop_system(fmus["plant"], fmus["theorem2"], x0_parameters(PAPER.x0))
+    out: dict = {"macro_steps": N, "step": STEP, "load_average_before": list(os.getloadavg())}
+    _masters(system, repeats, out)
+    out["in_process"], out["in_process_all"] = _best_rate(lambda: in_process_loop(d), repeats)
+    _libcosim(system, repeats, out)
+    if native is not None:
+        nsys = closed_loop_system(native["plant"], native["theorem2"], x0_parameters(PAPER.x0))
+        _masters(nsys, repeats, out, prefix="native_")
+        _libcosim(nsys, repeats, out, prefix="native_")
+        out["native_c_loop"], note = c_loop_rate(native["plant"], native["theorem2"], repeats)
+        if note:
+            out["native_c_loop_note"] = note
+        gs = out["native_master_gauss-seidel"]
+        out["native_vs_pythonfmu"] = gs / out["master_gauss-seidel"]
+        out["native_vs_in_process"] = gs / out["in_process"]
+        out["native_jacobi_vs_pythonfmu"] = out["native_master_jacobi"] / out["master_jacobi"]
+    else:
+        out["native_note"] = native_note or "not run"
     out["scipy_sampled"], _ = _best_rate(lambda: R.sampled(PAPER.params, d, PAPER.x0, STOP, STEP,
                                                             integrator="solve_ivp"), 1)
     out["scipy_continuous"], _ = _best_rate(lambda: R.continuous(PAPER.params, d, PAPER.x0, STOP, STEP), 3)
@@ -111,6 +157,7 @@ def run(fmus: dict[str, Path], designs: dict, repeats: int = 5) -> dict:
     gs = out["master_gauss-seidel"]
     out["fmi_overhead"] = out["in_process"] / gs
     out["vs_libcosim"] = gs / out["libcosim"] if out.get("libcosim") else None
+    out["load_average_after"] = list(os.getloadavg())
     return out
 
 
@@ -136,7 +183,48 @@ def table(r: dict) -> list[str]:
         f"nothing costs {r['fmi_call_floor_us']:.2f} µs here, so the FMI layer alone is ≈ "
         f"{8 * r['fmi_call_floor_us']:.1f} µs a step, against {1e6 / r['in_process']:.1f} µs for the whole "
         f"in-process step. {_budget(r)}",
+        "",
+        *native_table(r),
     ]
+
+
+def _met(value: float, target: float) -> str:
+    return f"{value:.2f}× (target ≥ {target:g}×: {'met' if value >= target else 'MISSED'})"
+
+
+def native_table(r: dict) -> list[str]:
+    """The native FMUs' rows, in the same run as the pythonfmu rows above, with issue 10's targets."""
+    if "native_master_gauss-seidel" not in r:
+        return [f"Native FMUs: {r.get('native_note', 'not run')}."]
+
+    def row(name, key, note=""):
+        v = r.get(key)
+        if not v:
+            return f"| {name} | {r.get(key + '_note', '—')} | | {note} |"
+        return (f"| {name} | {v:,.0f} | {r['native_master_gauss-seidel'] / v:.2f}× | "
+                f"{1e6 / v:.2f} µs | {note} |")
+
+    lines = [
+        "| native (C) FMUs, same loop, same run | macro steps/s | our GS master on native ÷ this | per step | |",
+        "|---|---|---|---|---|",
+        row("our master, Gauss–Seidel, native FMUs", "native_master_gauss-seidel",
+            f"vs on the pythonfmu FMUs: {_met(r['native_vs_pythonfmu'], TARGET_NATIVE_VS_PYTHONFMU)}; vs the "
+            f"in-process Python loop: {_met(r['native_vs_in_process'], TARGET_NATIVE_VS_IN_PROCESS)}"),
+        row("our master, Jacobi, native FMUs", "native_master_jacobi",
+            f"{r['native_jacobi_vs_pythonfmu']:.2f}× its rate on the pythonfmu FMUs"),
+        row("libcosim, native FMUs (its stepping time, in a child process)", "native_libcosim",
+            (f"{r['native_libcosim'] / r['libcosim']:.2f}× its rate on the pythonfmu FMUs"
+             if r.get("native_libcosim") and r.get("libcosim") else "")),
+        row("our master, Gauss–Seidel, pythonfmu FMUs (from above)", "master_gauss-seidel"),
+        row("in-process Python loop, same kernels, no FMI (from above)", "in_process"),
+        row(f"C loop of the same kernels through FMI (tests/c_host/native_host.c, {C_LOOPS} loops in one "
+            f"process, start-up subtracted): the physical limit", "native_c_loop"),
+    ]
+    if "load_average_before" in r:
+        lines += ["", f"Load average (1, 5, 15 min) before / after the co-simulation rows: "
+                      f"{', '.join(f'{v:.1f}' for v in r['load_average_before'])} / "
+                      f"{', '.join(f'{v:.1f}' for v in r['load_average_after'])} (2 CPUs, shared)."]
+    return lines
 
 
 def _budget(r: dict) -> str:

@@ -30,9 +30,9 @@ from ipoc_cosim.params import PAPER, STATE_NAMES
 HOST = Path(__file__).resolve().parents[1] / "tests" / "c_host" / "native_host.c"
 
 
-def c_host_seconds(plant: Path, ctrl: Path, folder: Path, repeats: int) -> float | None:
-    """Median wall time (s) of tests/c_host/native_host.c running the 20 s loop (plain C, through FMI), or None
-    when there is no C compiler or this is not Linux."""
+def c_host_seconds(plant: Path, ctrl: Path, folder: Path, repeats: int, loops: int = 1) -> float | None:
+    """Median wall time (s) of tests/c_host/native_host.c running the 20 s loop ``loops`` times in one process
+    (plain C, through FMI; process start included), or None when there is no C compiler or this is not Linux."""
     cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
     if cc is None or sys.platform != "linux":
         return None
@@ -47,7 +47,7 @@ def c_host_seconds(plant: Path, ctrl: Path, folder: Path, repeats: int) -> float
         vr = {v.name: v.valueReference for v in md.modelVariables}
         libs.append((folder / fmu.stem / "binaries" / "linux64" / f"{fmu.stem}.so", md.guid, vr))
     (pl, pg, pv), (cl, cg, cv) = libs
-    args = [str(exe), str(pl), pg, str(cl), cg, "1", "20000", "0.001", *(repr(float(v)) for v in PAPER.x0),
+    args = [str(exe), str(pl), pg, str(cl), cg, str(loops), "20000", "0.001", *(repr(float(v)) for v in PAPER.x0),
             *(str(pv[n]) for n in ("u", "x_d", "dx_d", "phi", "dphi", "x_d0", "dx_d0", "phi0", "dphi0")),
             *(str(cv[n]) for n in ("x_d", "dx_d", "phi", "dphi", "u"))]
     walls = []

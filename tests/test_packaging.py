@@ -1,6 +1,7 @@
 """Packaging: pyproject's package list covers the source tree, fmu_src/ is installed as ipoc_cosim._fmu_src
 (read with importlib.resources), and (slow) a wheel built from the repo, installed in a fresh venv with no
-source tree in sight, builds the FMUs and runs ``ipoc-cosim run``."""
+source tree in sight, builds the FMUs of both backends (the C sources ship) and runs ``ipoc-cosim run``, native
+part included."""
 from __future__ import annotations
 
 import json
@@ -81,13 +82,25 @@ def test_wheel_in_a_fresh_venv_builds_and_runs(tmp_path):
                                                     capture_output=True, text=True).stdout)
     assert Path(where).resolve().is_relative_to(venv.resolve()) and no_top_level
     cli = py.with_name("ipoc-cosim")
-    build = subprocess.run([str(cli), "build", "-o", str(work / "fmus")], cwd=work, env=env, capture_output=True,
-                           text=True, timeout=900)
+    fmus = ["IpocPlant.fmu", "PdcLqr.fmu", "PdcTheorem1.fmu", "PdcTheorem2.fmu"]
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    backend = "both" if compiler else "pythonfmu"  # the C sources must ship: both backends build from the wheel
+    build = subprocess.run([str(cli), "build", "--backend", backend, "-o", str(work / "fmus")], cwd=work, env=env,
+                           capture_output=True, text=True, timeout=900)
     assert build.returncode == 0, build.stderr
-    assert sorted(p.name for p in (work / "fmus").glob("*.fmu")) == ["IpocPlant.fmu", "PdcLqr.fmu",
-                                                                   "PdcTheorem1.fmu", "PdcTheorem2.fmu"]
+    assert sorted(p.name for p in (work / "fmus").glob("*.fmu")) == fmus
+    if compiler:
+        assert sorted(p.name for p in (work / "fmus" / "native").glob("*.fmu")) == fmus
+        with zipfile.ZipFile(work / "fmus" / "native" / "PdcTheorem2.fmu") as zf:
+            assert {"sources/fmi2_glue.c", "sources/model.c", "sources/config.h"} <= set(zf.namelist())
     run = subprocess.run([str(cli), "run", "--out", str(work / "res"), "--stop", "0.5", "--quiet"], cwd=work,
                          env=env, capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stderr
     summary = json.loads((work / "res" / "summary.json").read_text())
     assert set(summary["designs"]) == {"theorem1", "theorem2", "lqr"}
+    if compiler:  # the run's native part: built from the installed C sources, co-simulated, compared
+        assert summary["native"]["status"] == "completed", summary["native"]
+        assert summary["native"]["max_difference_vs_pythonfmu"] <= 1e-12
+        assert sorted(p.name for p in (work / "res" / "fmu" / "native").glob("*.fmu")) == fmus
+    else:
+        assert summary["native"]["status"] == "skipped" and "C compiler" in summary["native"]["reason"]
