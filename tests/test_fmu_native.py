@@ -565,14 +565,13 @@ def test_libcosim_runs_the_native_fmus_like_our_jacobi_master(native_fmus):
 def test_ssp_export_of_the_native_closed_loop(native_fmus, built_fmus, tmp_path):
     """An SSP of the native closed loop runs in our master as the direct run, and so does the same SSP with the
     pythonfmu FMUs: same names, value references and start values, so the system file works with either."""
-    from ipoc_cosim.cosim import System
-    from ipoc_cosim.ssp import export_ssp
+    from ipoc_cosim.ssp import export_ssp, load_system
 
     results = {}
     for name, fmus in (("native", native_fmus), ("pythonfmu", built_fmus)):
         system = closed_loop_system(fmus["plant"], fmus["theorem2"], x0_parameters(PAPER.x0) | {"phi0": 0.4})
         ssp = export_ssp(system, tmp_path / f"{name}.ssp", step=1e-3, stop_time=2.0, algorithm="gauss-seidel")
-        results[name] = simulate(System.from_file(ssp), progress=False)
+        results[name] = simulate(load_system(ssp), progress=False)
         direct = simulate(system, 2.0, step=1e-3, progress=False)
         assert max(float(np.max(np.abs(results[name][c] - direct[c]))) for c in direct.columns) == 0.0
     assert all(np.array_equal(results["native"][c], results["pythonfmu"][c]) for c in results["native"].columns)
