@@ -130,3 +130,85 @@ def test_a_build_is_not_judged_by_a_stale_json(designs, tmp_path):
     path = build_controller_fmu(designs["theorem2"], tmp_path)
     assert path.name == "PdcTheorem2.fmu"
     assert validate_fmu(path)  # as found, beside the wrong design: refused
+
+
+def _rezip(src: Path, dest: Path, replace: dict[str, bytes]) -> Path:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            zout.writestr(info, replace.get(info.filename, zin.read(info.filename)))
+    shutil.copy2(src.with_suffix(".json"), dest.with_suffix(".json"))
+    return dest
+
+
+def _pythonfmu_with_other_gain(src: Path, dest: Path, old: float, new: float, rename: bool = True) -> Path:
+    """The slave module's baked K[1,1] (its CONFIG) changed, and (``rename``) the module renamed by the hash of
+    its new content, as the builder names it; the modelDescription left as built."""
+    import hashlib
+
+    with zipfile.ZipFile(src) as zf:
+        module = zf.read("resources/slavemodule.txt").decode().strip()
+        script = zf.read(f"resources/{module}.py").decode("utf-8")
+        names = zf.namelist()
+    needle = f'["K[1,1]", "Real", "parameter", "tunable", "exact", {old!r},'
+    assert script.count(needle) == 1
+    data = script.replace(needle, needle.replace(repr(old), repr(new))).encode("utf-8")
+    new_module = f"_fmu_pdctheorem2_{hashlib.sha256(data).hexdigest()[:8]}" if rename else module
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name in names:
+            if name == f"resources/{module}.py":
+                zout.writestr(f"resources/{new_module}.py", data)
+            elif name == "resources/slavemodule.txt":
+                zout.writestr(name, new_module + "\n")
+            else:
+                zout.writestr(zin.getinfo(name), zin.read(name))
+    shutil.copy2(src.with_suffix(".json"), dest.with_suffix(".json"))
+    return dest
+
+
+def test_a_pythonfmu_slave_module_edited_in_place_is_refused(built_fmus, tmp_path):
+    """pythonfmu imports a slave module once per process by its name: one whose content no longer matches the
+    hash in its name is refused (a later FMU of the same name would silently run the earlier code)."""
+    src = built_fmus["theorem2"]
+    old = float(_start(src, "K[1,1]"))
+    bad = _pythonfmu_with_other_gain(src, tmp_path / src.name, old, 2 * old, rename=False)
+    problems = validate_fmu(bad)
+    assert any(p.startswith("the slave module _fmu_pdctheorem2_") and p.endswith(
+        "does not match the hash of its content") for p in problems), problems
+
+
+def _native_with_other_gain(src: Path, dest: Path, old: float, new: float, work: Path) -> Path:
+    """The binary rebuilt from sources whose config.h bakes another K[1,1]; modelDescription and sources/ left
+    as built."""
+    import fmpy
+    from fmpy import extract
+
+    from ipoc_cosim.fmu.native import build_binary
+
+    unzipdir = Path(extract(str(src), unzipdir=str(work / "fmu")))
+    config = (unzipdir / "sources" / "config.h").read_text()
+    assert config.count(float(old).hex()) == 1
+    (unzipdir / "sources" / "config.h").write_text(config.replace(float(old).hex(), float(new).hex()))
+    shutil.rmtree(unzipdir / "binaries")  # else CMake's install finds the extracted binary "up-to-date"
+    binary = build_binary(unzipdir, work / "build", "PdcTheorem2")
+    assert binary.read_bytes() != zipfile.ZipFile(src).read(binary.relative_to(unzipdir).as_posix())
+    return _rezip(src, dest, {f"binaries/{fmpy.platform}/PdcTheorem2{fmpy.sharedLibraryExtension}":
+                              binary.read_bytes()})
+
+
+@pytest.mark.parametrize("fmus", BACKENDS, indirect=True)
+def test_gains_changed_inside_the_fmu_are_refused(fmus, tmp_path, request):
+    """The modelDescription as built, but the values an instance holds are not (the pythonfmu slave's CONFIG,
+    the native binary's config.h): validate instantiates the FMU and compares."""
+    src = fmus["theorem2"]
+    old = float(_start(src, "K[1,1]"))
+    dest = tmp_path / "out" / src.name
+    dest.parent.mkdir()
+    if "pythonfmu" in request.node.callspec.id:
+        bad = _pythonfmu_with_other_gain(src, dest, old, 2 * old)
+    else:
+        bad = _native_with_other_gain(src, dest, old, 2 * old, tmp_path)
+    problems = validate_fmu(bad)
+    assert problems[0] == (f"PdcTheorem2.json: an instance holds 1 value(s) other than the modelDescription's "
+                           f"start values, e.g. K[1,1] = {2 * old!r} (start {old!r})"), problems
+    assert any(p.startswith("PdcTheorem2.json: as instantiated: baked K differs from the design's") for p in problems)

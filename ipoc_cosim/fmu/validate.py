@@ -6,7 +6,8 @@ this platform, the pythonfmu-specific resources (pythonfmu FMUs only), and fmu-m
 own start values (the plant's parameters, a controller's gains and metadata) and compares everything else;
 then a controller FMU with its design JSON beside it (``PdcTheorem2.fmu`` → ``PdcTheorem2.json``, as ``build``
 writes it) must carry that design's gains, bounds and Q, with the certificate holding at the baked gains
-(:func:`ipoc_cosim.certify.check_baked_gains`, :func:`baked_gains_problems`).
+(:func:`ipoc_cosim.certify.check_baked_gains`, :func:`baked_gains_problems`), in its modelDescription and in
+what its binary (native) or its resources (pythonfmu) hold when instantiated (:func:`instantiated_values`).
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any, Mapping
@@ -26,8 +28,8 @@ from .interface import (DEFAULT_EXPERIMENT, PLANT_MODEL_NAME, STATE_NAMES, Inter
                         plant_interface)
 from .model_description import start_text
 
-__all__ = ["validate_fmu", "interface_of", "compare_with_interface", "baked_gains_problems", "platform_binary",
-           "fmutool_check"]
+__all__ = ["validate_fmu", "interface_of", "compare_with_interface", "baked_gains_problems", "instantiated_values",
+           "platform_binary", "fmutool_check"]
 
 _CLASS_LINE = re.compile(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", re.M)  # what pythonfmu's C++ loader looks for
 
@@ -144,15 +146,51 @@ def interface_of(md: Any) -> Interface:
         raise ValueError(f"controller FMU: {exc}") from None
 
 
+def instantiated_values(path: "str | os.PathLike[str]", md: Any, names: "list[str]") -> list[float]:
+    """The values of the Real variables ``names`` in a fresh instance of the co-simulation FMU at ``path``
+    (fmi2Instantiate, fmi2SetupExperiment, fmi2EnterInitializationMode, fmi2GetReal, no value set): what
+    its binary or resources carry, whatever its modelDescription says. Raises on any FMI or loading failure."""
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    from ..cosim import pythonfmu_exit
+
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    with tempfile.TemporaryDirectory(prefix="ipoc_validate_") as tmp:
+        unzipdir = extract(str(path), unzipdir=tmp)
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName="validate")
+        fmu.instantiate()
+        try:
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+            return [float(v) for v in fmu.getReal([vr[n] for n in names])]
+        finally:
+            # as cosim.fmu.Slave.close: a pythonfmu binary's interpreter state is released before the library
+            # is freed (no-op for other binaries); fmpy's freeInstance also unloads the library
+            pythonfmu_exit.release(fmu.dll)
+            fmu.freeInstance()
+
+
 _CLAIMS = ("alpha", "lambda", "mu", "certificate_margin", "m0", "m1", "phi_max", "dphi_max")
+_GAIN_NAMES = ([f"K[{r},{c}]" for r in range(1, 17) for c in range(1, 5)] + [f"s_min[{k}]" for k in range(1, 5)]
+               + [f"s_max[{k}]" for k in range(1, 5)] + [f"Q[{i},{j}]" for i in range(1, 5) for j in range(1, 5)])
+
+
+def _gains(values: Mapping[str, float]) -> tuple[list[list[float]], list[list[float]], list[list[float]]]:
+    K = [[values[f"K[{r},{c}]"] for c in range(1, 5)] for r in range(1, 17)]
+    bounds = [[values[f"s_min[{k}]"], values[f"s_max[{k}]"]] for k in range(1, 5)]
+    Q = [[values[f"Q[{i},{j}]"] for j in range(1, 5)] for i in range(1, 5)]
+    return K, bounds, Q
 
 
 def baked_gains_problems(path: "str | os.PathLike[str]", md: Any) -> list[str]:
     """What contradicts the design JSON beside a controller FMU (``certify.design_file_for``) in the gains
-    K (16, 4), bounds s_min/s_max (4, 2), Q (4, 4) and metadata baked into the FMU's start values (``md``:
-    fmpy's model description): :func:`ipoc_cosim.certify.check_baked_gains`, one line each, prefixed with the
-    JSON's name. [] for the plant, for a controller without a design JSON beside it, or when the baked values
-    are incomplete (the interface comparison reports those)."""
+    K (16, 4), bounds s_min/s_max (4, 2), Q (4, 4) and metadata baked into the FMU (``md``: fmpy's model
+    description): :func:`ipoc_cosim.certify.check_baked_gains` on the modelDescription's start values, and the
+    values an instance holds (:func:`instantiated_values`) must be those start values (else they are checked
+    too). One line each, prefixed with the JSON's name. [] for the plant, for a controller without a design
+    JSON beside it, or when the start values are incomplete (the interface comparison reports those)."""
     from ..certify import check_baked_gains, design_file_for
     from ..design import Design
 
@@ -162,13 +200,12 @@ def baked_gains_problems(path: "str | os.PathLike[str]", md: Any) -> list[str]:
     if u is None or u.causality != "output" or json_path is None:
         return []
     start = _starts(md)
+    reals = _GAIN_NAMES + [n for n in _CLAIMS if start.get(n) is not None]
     try:
-        K = [[float(start[f"K[{r},{c}]"]) for c in range(1, 5)] for r in range(1, 17)]
-        bounds = [[float(start[f"s_min[{k}]"]), float(start[f"s_max[{k}]"])] for k in range(1, 5)]
-        Q = [[float(start[f"Q[{i},{j}]"]) for j in range(1, 5)] for i in range(1, 5)]
-        claims: dict[str, Any] = {n: float(start[n]) for n in _CLAIMS if start.get(n) is not None}
+        declared = {n: float(start[n]) for n in reals}
     except (KeyError, TypeError, ValueError):
         return []
+    claims: dict[str, Any] = {n: declared[n] for n in _CLAIMS if n in declared}
     if "region" in start:
         claims["region"] = start["region"] in (True, "true", "1")
     claims.update({n: str(start[n]) for n in ("theorem", "variant") if start.get(n) is not None})
@@ -176,7 +213,24 @@ def baked_gains_problems(path: "str | os.PathLike[str]", md: Any) -> list[str]:
         design = Design.load(json_path)
     except ValueError as exc:
         return [f"{json_path.name} (the design beside the FMU) cannot be loaded: {exc}"]
-    return [f"{json_path.name}: {p}" for p in check_baked_gains(K, Q, bounds, design, claims)]
+    K, bounds, Q = _gains(declared)
+    problems = check_baked_gains(K, Q, bounds, design, claims)
+    if md.coSimulation is not None and platform_binary(md.coSimulation.modelIdentifier) in zipfile.ZipFile(
+            path).namelist():
+        try:
+            held = dict(zip(reals, instantiated_values(path, md, reals)))
+        except Exception as exc:  # noqa: BLE001 — any loading or FMI failure is reported, never raised
+            problems.append(f"cannot instantiate the FMU to read the values it carries: {str(exc).strip() or exc!r}")
+        else:
+            differ = [n for n in reals if held[n] != declared[n]]  # exact: both are the same double when built here
+            if differ:
+                n = differ[0]
+                problems.append(f"an instance holds {len(differ)} value(s) other than the modelDescription's start "
+                                f"values, e.g. {n} = {held[n]!r} (start {declared[n]!r})")
+                K, bounds, Q = _gains(held)
+                held_claims = {**claims, **{c: held[c] for c in _CLAIMS if c in held}}
+                problems += [f"as instantiated: {p}" for p in check_baked_gains(K, Q, bounds, design, held_claims)]
+    return [f"{json_path.name}: {p}" for p in problems]
 
 
 def _start_text(v: Any) -> str | None:
@@ -265,12 +319,15 @@ def compare_with_interface(md: Any, interface: Interface, *, starts: bool = True
 # ---- pythonfmu FMUs ----------------------------------------------------------------------------------------
 def _pythonfmu_checks(model_identifier: str, files: Mapping[str, bytes]) -> list[str]:
     """resources/: the slave module and its class line, the kernel package and the support module, each named
-    by the hash of its content."""
+    by the hash of its content (the slave module as ``_fmu_<model>_<8 hex>``)."""
     problems: list[str] = []
     module = files.get("resources/slavemodule.txt", b"").decode().strip()
     script = files.get(f"resources/{module}.py")
     if not module or script is None:
         return ["resources/slavemodule.txt does not name a slave module in resources/"]
+    if module != f"_fmu_{model_identifier.lower()}_{hashlib.sha256(script).hexdigest()[:8]}":
+        # pythonfmu imports a slave module once per process, by name: the name must change with the content
+        problems.append(f"the slave module {module} does not match the hash of its content")
     text = script.decode("utf-8")
     m = _CLASS_LINE.search(text)
     if m is None or m.group(1) != model_identifier:
