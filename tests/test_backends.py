@@ -36,6 +36,20 @@ def test_backend_choices_and_default(capsys):
     assert "argument --backend: invalid choice: 'c' (choose from" in err and "'native'" in err
 
 
+def test_build_fmu_py_takes_the_same_backend_option():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, "build_fmu.py", "--help"], cwd=repo, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0 and "--backend {pythonfmu,native,both}" in proc.stdout
+    bad = subprocess.run([sys.executable, "build_fmu.py", "--backend", "cc"], cwd=repo, capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode == 2 and "invalid choice: 'cc'" in bad.stderr
+
+
 def test_no_compiler_is_named_missing_cc(monkeypatch):
     monkeypatch.setenv("CC", "/nonexistent/cc")
     assert native_unavailable() == "native FMU build needs a C compiler: CC='/nonexistent/cc' is not an executable"
