@@ -103,7 +103,7 @@ def test_code_hash_follows_the_files(tmp_path):
     assert same == code_hash(ROOT / "ipoc_cosim")
     (pkg / "plots.py").write_text("# not part of a result\n")
     assert code_hash(pkg) == same
-    for rel in ("pdc.py", "sweep/batch.py", "../fmu_src/python/ipoc_plant_fmu.py"):
+    for rel in ("pdc.py", "sweep/batch.py", "../fmu_src/python/ipoc_plant_fmu.py", "../fmu_src/c/plant/model.c"):
         path = (pkg / rel).resolve()
         original = path.read_bytes()
         path.write_bytes(original + b"\n# edited\n")
