@@ -179,8 +179,18 @@ def run(repeats: int = 3, fmu_dir: "str | os.PathLike[str] | None" = None) -> di
         paths = build_all(tmp / "fmu", designs)
         fmus = {k: v.read_bytes() for k, v in paths.items()}
         out = {"cluster": run_cluster(designs, fmus, tmp, repeats), "batch": run_batch_map(designs, tmp)}
-        out["fmu_engine"] = {"pythonfmu": fmu_engine_rate(fmu_dir or tmp / "fmu", {"theorem2": designs["theorem2"]},
-                                                          _spec(ROA_GRID, p), SweepSettings(stop=ROA_STOP, g=p.g))}
+        subset = {"theorem2": designs["theorem2"]}
+        spec, settings = _spec(ROA_GRID, p), SweepSettings(stop=ROA_STOP, g=p.g)
+        out["fmu_engine"] = {"pythonfmu": fmu_engine_rate(fmu_dir or tmp / "fmu", subset, spec, settings)}
+        if fmu_dir is None:  # the same subset through the native (C) FMUs, where a C compiler is present
+            from ipoc_cosim.fmu.build import NATIVE_SUBDIR, native_unavailable
+
+            why = native_unavailable()
+            if why is None:
+                build_all(tmp / "fmu", subset, backend="native")
+                out["fmu_engine"]["native"] = fmu_engine_rate(tmp / "fmu" / NATIVE_SUBDIR, subset, spec, settings)
+            else:
+                out["fmu_engine_native_note"] = f"not run: {why}"
         out["rss"] = run_rss(designs, fmus, tmp)
     return out
 
@@ -202,6 +212,8 @@ def table(r: dict) -> list[str]:
         f"{b['load_average_1min'][1]:.2f}) | {b['wall_s']:.1f} s wall incl. cluster start "
         f"({b['points_per_s_wall']:.0f} points/s; compute {b['compute_s']:.1f} s) | ≤ 20 s, ≥ 500 points/s |",
     ]
+    if r.get("fmu_engine_native_note"):
+        lines.append(f"| FMU engine (native) | {r['fmu_engine_native_note']} | |")
     for backend, per in f.items():
         for name, v in per.items():
             lines.append(f"| FMU engine ({backend}) vs batch engine on the same {v['points']}-point subset, "
