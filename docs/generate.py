@@ -4,8 +4,8 @@
   ``ipoc-cosim run`` and ``ipoc-cosim run --model paper`` print (``tests/test_figures.py`` compares with a
   fresh run);
 * ``docs/fmus.md``: ``python -m ipoc_cosim.fmu --markdown`` (``tests/test_docs_fmus.py``);
-* ``bench/README.md``: a fixed header, ``python -m bench --report`` (the tables of ``bench/results.json``)
-  and a fixed reading (``tests/test_docs.py``).
+* ``bench/README.md``: ``python -m bench --report`` (the tables of ``bench/results.json`` and how to read
+  them; ``tests/test_docs.py``).
 
 Usage: ``python docs/generate.py [--no-run]`` (``--no-run``: skip the two ``run`` tables, about 45 s).
 """
@@ -24,28 +24,6 @@ BENCH_README = ROOT / "bench" / "README.md"
 #: The commands whose printed table docs/design.md shows (the block names in its markers).
 RUN_TABLES = {"ipoc-cosim run": (), "ipoc-cosim run --model paper": ("--model", "paper")}
 
-BENCH_HEADER = """\
-# Benchmarks
-
-`make bench` (`python -m bench`) measures and writes `bench/results.json` (machine, versions, medians). This
-page is `python -m bench --report`, the tables of the stored `bench/results.json`, between a fixed header and
-a fixed reading (`make docs` rewrites it; `tests/test_docs.py` checks it is current). Speed is measured as
-ratios between peers in one run; the tests never assert wall-clock time.
-
-"""
-BENCH_READING = """
-Reading it:
-- LMI synthesis: the blocks are affine maps built once in numpy (`lmi_blocks.py`), so cvxpy compiles one
-  `F v + c` per block instead of a tree of matrix products; α, λ², μ² are DPP parameters, so a re-solve skips
-  compilation; the bisection of `max_alpha` brackets from α = 2 upwards.
-- Co-simulation: the FMI-overhead row compares the master with the same kernels in a plain Python loop. With
-  pythonfmu FMUs the FMI calls of a macro step alone cost about as much as the whole in-process step (the note
-  under the table), which bounds the ratio from below; the native FMUs
-  ([docs/native-fmus.md](../docs/native-fmus.md)) remove most of that cost. The master calls the raw `fmi2*` functions with preallocated ctypes buffers and no per-step
-  allocation; the slaves keep the hot path on plain floats.
-- The co-simulated largest stabilising step sits just under the linearised bound; with the one-step delay
-  of Jacobi the bound is smaller.
-"""
 
 
 def run_table(out_dir: Path, *extra: str) -> str:
@@ -72,7 +50,7 @@ def bench_readme() -> str:
     """bench/README.md as it should be now."""
     report = subprocess.run([sys.executable, "-m", "bench", "--report"], cwd=ROOT, capture_output=True, text=True,
                             timeout=300, check=True).stdout
-    return BENCH_HEADER + report.strip() + "\n" + BENCH_READING
+    return report
 
 
 def fmus_markdown() -> str:

@@ -70,7 +70,7 @@ def test_bench_readme_is_the_report_of_the_stored_results():
 
 
 #: Pages linked before the branch that writes them is merged (native: docs/native-fmus.md); emptied at merge.
-PENDING_PAGES = {"docs/native-fmus.md"}
+PENDING_PAGES: set[str] = set()
 
 
 @pytest.mark.parametrize("page", ["README.md", *(f"docs/{p.name}" for p in sorted((ROOT / "docs").glob("*.md"))),

@@ -101,15 +101,20 @@ def test_code_hash_follows_the_files(tmp_path):
     shutil.copytree(ROOT / "fmu_src", tmp_path / "site" / "fmu_src", ignore=shutil.ignore_patterns("__pycache__"))
     same = code_hash(pkg)
     assert same == code_hash(ROOT / "ipoc_cosim")
-    (pkg / "cli.py").write_text("# not part of a result\n")
+    (pkg / "plots.py").write_text("# not part of a result\n")
     assert code_hash(pkg) == same
-    for rel in ("pdc.py", "sweep/batch.py", "../fmu_src/python/ipoc_plant_fmu.py"):
+    for rel in ("pdc.py", "sweep/batch.py", "../fmu_src/python/ipoc_plant_fmu.py", "../fmu_src/c/plant/model.c"):
         path = (pkg / rel).resolve()
         original = path.read_bytes()
         path.write_bytes(original + b"\n# edited\n")
         assert code_hash(pkg) != same, rel
         path.write_bytes(original)
     assert code_hash(pkg) == same
+    # a wheel install keeps the FMU sources inside the package as _fmu_src: the same code, the same hash
+    wheel = tmp_path / "wheel" / "ipoc_cosim"
+    shutil.copytree(pkg, wheel)
+    shutil.copytree(tmp_path / "site" / "fmu_src", wheel / "_fmu_src")
+    assert code_hash(wheel) == same
 
 
 # ---- progress -----------------------------------------------------------------------------------------

@@ -16,8 +16,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="build the plant FMU and controller FMUs (same as build_fmu.py)")
     b.add_argument("--design", action="append", help="Design JSON file (repeatable); default: the paper's designs")
     b.add_argument("--out", "-o", default="build/fmu", help="output folder (default build/fmu)")
-    # The FMU backend option (--backend native|pythonfmu|both, helper "integration") goes here and is passed
-    # to build_all in cmd_build.
+    from ..fmu.build import BACKENDS, DEFAULT_BACKEND, NATIVE_SUBDIR
+
+    b.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
+                   help=f"pythonfmu (default; needs only pip), native (C99, loads in any FMI importer; needs a C "
+                        f"compiler; FMUs in OUT/{NATIVE_SUBDIR}/) or both")
     add_plant_args(b)
     b.set_defaults(func=cmd_build)
     return b
@@ -49,7 +52,7 @@ def _designs_from_files(files: list[str]) -> dict[str, Any]:
 
 def cmd_build(args: argparse.Namespace) -> int:
     """Build into ``--out``; print one line per FMU (the design's theorem, bounds and certificate margin)."""
-    from ..fmu.build import build_all
+    from ..fmu.build import NATIVE_SUBDIR, build_all
     from ..paper import paper_designs
 
     check_output_dir(args.out, "--out")
@@ -62,11 +65,13 @@ def cmd_build(args: argparse.Namespace) -> int:
         designs = _designs_from_files(args.design)
     else:
         designs = paper_designs(args.model or "exact", params=params(args))
-    built = build_all(args.out, designs)
+    built = build_all(args.out, designs, backend=args.backend)
+    width = max(10, *map(len, built))
     for name, path in built.items():
-        line = f"{name:10s} {path}"
-        if name in designs:
-            d = designs[name]
+        line = f"{name:{width}s} {path}"
+        key = name.removeprefix(f"{NATIVE_SUBDIR}/")
+        if key in designs:
+            d = designs[key]
             extra = [f"alpha={d.alpha:g}" if d.alpha is not None else "", f"lambda={d.lam:g}" if d.lam else "",
                      f"mu={d.mu:g}" if d.mu is not None else "", "region" if d.region else "",
                      f"certificate margin {d.certificate.min_margin:.2e}"]

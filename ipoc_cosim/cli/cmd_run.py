@@ -19,8 +19,6 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     r.add_argument("--step", type=number, default=1e-3, help="communication step (s), default 1e-3")
     r.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    # The FMU backend option (--backend native|pythonfmu|both, helper "integration") goes here and is passed
-    # to run_paper in cmd_run.
     add_plant_args(r)
     r.set_defaults(func=cmd_run)
     return r

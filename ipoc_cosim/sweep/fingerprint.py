@@ -19,8 +19,10 @@ from pathlib import Path
 #: Package files (relative to ``ipoc_cosim/``) that enter the fingerprint.
 FILES: tuple[str, ...] = ("plant.py", "memberships.py", "pdc.py", "reference.py", "params.py",
                           "sweep/evaluate.py", "sweep/batch.py", "sweep/spec.py")
-#: Folders whose files (recursively, sorted) enter the fingerprint when they exist.
-SOURCE_DIRS: tuple[str, ...] = ("../fmu_src", "fmu_src", "fmu")
+#: Folders whose files (recursively, sorted) enter the fingerprint when they exist, with the name they are
+#: hashed under: the FMU sources sit beside the package in a source tree (``../fmu_src``) and inside it as
+#: ``_fmu_src`` in a wheel install; both hash as ``fmu_src/...`` so the two installs of one commit agree.
+SOURCE_DIRS: tuple[tuple[str, str], ...] = (("../fmu_src", "fmu_src"), ("_fmu_src", "fmu_src"), ("fmu", "ipoc_cosim/fmu"))
 _SUFFIXES = (".py", ".c", ".h", ".txt", ".xml", ".json")
 _CACHED: str | None = None
 
@@ -40,19 +42,18 @@ def code_hash(root: "Path | None" = None) -> str:
     under the package folder ``root`` (default: this process's ``ipoc_cosim``)."""
     root = Path(root) if root is not None else Path(__file__).resolve().parent.parent
     digest = hashlib.sha256()
-    paths = [root / f for f in FILES]
-    for d in SOURCE_DIRS:
+    named = [(f"ipoc_cosim/{f}", root / f) for f in FILES]
+    for d, label in SOURCE_DIRS:
         folder = (root / d).resolve()
         if folder.is_dir():
-            paths += sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix in _SUFFIXES
-                            and "__pycache__" not in p.parts)
-    for p in paths:
+            named += sorted((f"{label}/{p.relative_to(folder).as_posix()}", p) for p in folder.rglob("*")
+                            if p.is_file() and p.suffix in _SUFFIXES and "__pycache__" not in p.parts)
+    for name, p in named:
         try:
             data = p.read_bytes()
         except OSError:
             data = b"<missing>"
-        name = p.relative_to(root.parent) if p.is_relative_to(root.parent) else p.name
-        digest.update(str(name).replace("\\", "/").encode() + b"\0" + data + b"\0")
+        digest.update(name.encode() + b"\0" + data + b"\0")
     return digest.hexdigest()[:16]
 
 
