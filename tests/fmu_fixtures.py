@@ -27,16 +27,22 @@ def unzipped(built_fmus, tmp_path_factory) -> dict[str, Path]:
     return {k: Path(extract(str(p), unzipdir=str(root / k))) for k, p in built_fmus.items()}
 
 
-@pytest.fixture
-def open_fmu(built_fmus, unzipped) -> Iterator:
-    """Factory: open_fmu(key, instance_name) -> instantiated :class:`Fmu`; all are freed after the test."""
+def fmu_opener(fmus: dict[str, Path], unzipped: dict[str, Path], prefix: str = "") -> Iterator:
+    """Factory of instantiated :class:`Fmu` (``_open(key, instance_name)``) over built and extracted FMUs;
+    every one opened is freed when the generator is closed (the body of an ``open_*`` fixture)."""
     opened: list[Fmu] = []
 
     def _open(key: str, name: str | None = None) -> Fmu:
-        f = Fmu(built_fmus[key], unzipped[key], name or f"{key}{len(opened)}")
+        f = Fmu(fmus[key], unzipped[key], name or f"{prefix}{key}{len(opened)}")
         opened.append(f)
         return f
 
     yield _open
     for f in opened:
         f.free()
+
+
+@pytest.fixture
+def open_fmu(built_fmus, unzipped) -> Iterator:
+    """Factory: open_fmu(key, instance_name) -> instantiated :class:`Fmu`; all are freed after the test."""
+    yield from fmu_opener(built_fmus, unzipped)

@@ -4,18 +4,16 @@ binary with libpython preloaded (RTLD_GLOBAL), sets states through fmi2SetReal a
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
-import fmpy
 import numpy as np
 import pytest
 from fmpy import read_model_description
 
 import memcheck
+from c_hosts import compile_host
 from ipoc_cosim.interop.libpython import embedding_environment, libpython_path
 from ipoc_cosim.pdc import pdc
 
@@ -38,19 +36,7 @@ STATES = np.array([
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory) -> Path:
-    if sys.platform != "linux":
-        pytest.skip("the C host loads binaries/linux64 with dlopen: Linux only")
-    compiler = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-    if compiler is None:
-        pytest.skip("no C compiler (cc, gcc or clang) on PATH")
-    headers = Path(fmpy.__file__).resolve().parent / "c-code"
-    if not (headers / "fmi2FunctionTypes.h").is_file():
-        pytest.skip("fmpy's FMI 2.0 headers (fmpy/c-code) are not installed")
-    exe = tmp_path_factory.mktemp("c_host") / "fmu_host"
-    proc = subprocess.run([compiler, "-std=c99", "-O1", "-Wall", "-Wextra", "-o", str(exe), str(SOURCE),
-                           f"-I{headers}", "-ldl"], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    return exe
+    return compile_host(SOURCE, tmp_path_factory.mktemp("c_host") / "fmu_host", "-O1", "-Wall", "-Wextra")
 
 
 @pytest.fixture(scope="module")

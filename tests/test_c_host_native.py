@@ -7,16 +7,15 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
-import fmpy
 import numpy as np
 import pytest
 from fmpy import read_model_description
 
 import memcheck
+from c_hosts import compile_host
 from ipoc_cosim import reference as R
 from ipoc_cosim.fmu.interface import controller_interface, plant_interface
 from ipoc_cosim.fmu.native import build_native_fmu
@@ -30,16 +29,8 @@ H, STEPS = 1e-3, 2000
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory) -> Path:
-    if sys.platform != "linux":
-        pytest.skip("the C host loads binaries/linux64 with dlopen: Linux only")
-    compiler = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-    if compiler is None:
-        pytest.skip("no C compiler (cc, gcc or clang) on PATH")
-    headers = Path(fmpy.__file__).resolve().parent / "c-code"
-    exe = tmp_path_factory.mktemp("native_host") / "native_host"
-    proc = subprocess.run([compiler, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
-                           str(SOURCE), f"-I{headers}", "-ldl"], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
+    exe = compile_host(SOURCE, tmp_path_factory.mktemp("native_host") / "native_host",
+                       "-O1", "-g", "-Wall", "-Wextra", "-Werror")
     ldd = subprocess.run(["ldd", str(exe)], capture_output=True, text=True).stdout
     assert "python" not in ldd.lower(), ldd       # the host links no Python
     assert "libm." not in ldd, ldd                # nor libm: the FMU binaries bring it (NEEDED)

@@ -19,6 +19,7 @@ from fmpy.model_description import read_build_description
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
+from fmu_fixtures import fmu_opener
 from fmu_helpers import Fmu, expect_error
 from ipoc_cosim import reference as R
 from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_parameters
@@ -59,16 +60,7 @@ def native_unzipped(native_fmus, tmp_path_factory) -> dict[str, Path]:
 
 @pytest.fixture
 def open_native(native_fmus, native_unzipped):
-    opened: list[Fmu] = []
-
-    def _open(key: str, name: str | None = None) -> Fmu:
-        f = Fmu(native_fmus[key], native_unzipped[key], name or f"n{key}{len(opened)}")
-        opened.append(f)
-        return f
-
-    yield _open
-    for f in opened:
-        f.free()
+    yield from fmu_opener(native_fmus, native_unzipped, prefix="n")
 
 
 def _bits(a: float, b: float) -> bool:
