@@ -618,6 +618,11 @@ def _run_dask(run: _Run) -> None:
                 with quiet_distributed(True):
                     _store_finished(run, futures, ran)
                 raise
+            except (OSError, asyncio.CancelledError, TimeoutError) as exc:
+                # a closed comm anywhere in the loop (not only in a result fetch) after the scheduler died
+                if _is_lost(client, None, exc):
+                    raise SchedulerLost(_address(client), report) from None
+                raise
         finally:
             report.compute_time = time.perf_counter() - t0
             report.workers = len(ran)
@@ -646,14 +651,34 @@ def _address(client: Any) -> str:
         return "(address unknown)"
 
 
-def _is_lost(client: Any, fut: Any) -> bool:
+def _is_lost(client: Any, fut: Any, exc: BaseException | None = None) -> bool:
+    """Whether ``fut`` failed because the scheduler went away (not because its task failed).
+
+    The client notices a dead scheduler late: a result fetch can fail with a closed comm
+    (``ConnectionResetError``) while ``client.status`` still says "running", so a connection-type
+    failure is settled by asking the scheduler itself.
+    """
     if getattr(client, "status", "running") != "running":
         return True
+    if exc is None:
+        try:
+            exc = fut.exception(timeout=0)
+        except Exception as e:  # noqa: BLE001 — CancelledError carries the reason
+            exc = e
+    if "scheduler-connection-lost" in repr(exc) or "lost the connection" in str(exc):
+        return True
+    if exc is None or isinstance(exc, (OSError, asyncio.CancelledError, TimeoutError)):
+        return not _scheduler_reachable(client)
+    return False
+
+
+def _scheduler_reachable(client: Any, timeout: float = 5.0) -> bool:
+    """One round trip to the scheduler, at most ``timeout`` s (a dead one refuses or times out)."""
     try:
-        exc = fut.exception(timeout=0)
-    except Exception as e:  # noqa: BLE001 — CancelledError carries the reason
-        exc = e
-    return "scheduler-connection-lost" in repr(exc) or "lost the connection" in str(exc)
+        client.sync(client.scheduler.identity, callback_timeout=timeout)
+    except Exception:  # noqa: BLE001 — any failure to answer is an unreachable scheduler
+        return False
+    return True
 
 
 def _collect(run: _Run, fut: Any, c: int, ids: list[int], refusals: int, client: Any, good: set[str],
@@ -665,8 +690,8 @@ def _collect(run: _Run, fut: Any, c: int, ids: list[int], refusals: int, client:
             raise SchedulerLost(_address(client), report)
         try:
             kind, addr, payload = fut.result()
-        except (OSError, asyncio.CancelledError, TimeoutError):
-            if getattr(client, "status", "running") != "running" or _is_lost(client, fut):
+        except (OSError, asyncio.CancelledError, TimeoutError) as exc:
+            if _is_lost(client, fut, exc):
                 raise SchedulerLost(_address(client), report) from None
             raise
         if kind == "rows":
