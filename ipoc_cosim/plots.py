@@ -5,12 +5,12 @@ Theorem 1 is blue, Theorem 2 red, the LQR baseline grey (as in the paper, plus t
 """
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
+from .cosim.recorder import read_csv
 from .errors import InputError
 
 FIGURES: tuple[tuple[str, str, str, str], ...] = (
@@ -24,51 +24,25 @@ COLOURS = {"theorem1": "tab:blue", "theorem2": "tab:red", "lqr": "0.55"}
 LABELS = {"theorem1": "Theorem 1", "theorem2": "Theorem 2", "lqr": "LQR baseline"}
 
 
-_BOOLEANS = {"true": 1.0, "false": 0.0}
-
-
-def _cell(text: str) -> float:
-    t = text.strip()
-    low = t.lower()
-    return _BOOLEANS[low] if low in _BOOLEANS else float(t)
-
-
 def read_csv_columns(path: "str | Path") -> dict[str, np.ndarray]:
     """A result file → column name → array; names also shortened to the variable part ("plant.phi" → "phi").
 
-    Reads the CSV the master writes (FMI cross-check format), fmpy's result CSV (booleans ``True``/``False``
-    read as 1/0) and the ``.npz`` that ``simulate --npz`` writes. Raises InputError (one line naming the file)
-    for a missing, non-text, ragged, non-numeric or data-less file.
+    Reads the CSV the master writes (FMI cross-check format) and fmpy's result CSV through
+    :func:`ipoc_cosim.cosim.recorder.read_csv`, and the ``.npz`` that ``simulate --npz`` writes. Raises
+    InputError (one line naming the file) for a missing, non-text, ragged, non-numeric or data-less file.
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"CSV file not found: {path}")
     if path.suffix.lower() == ".npz":
         return _npz_columns(path)
-    try:
-        with path.open(newline="", encoding="utf-8") as f:
-            reader = csv.reader(f)
-            rows = [(reader.line_num, row) for row in reader if row]
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise InputError(f"{path} is not a readable CSV text file: {exc}") from None
-    if not rows or rows[0][1][0].strip() != "time":
+    data = read_csv(path)
+    names = data.dtype.names or ()
+    if not names or names[0] != "time":
         raise InputError(f"{path} is not a result CSV (the first column must be 'time')")
-    header, body = [h.strip() for h in rows[0][1]], rows[1:]
-    if not body:
+    if data.shape[0] == 0:
         raise InputError(f"{path} has a header but no data rows")
-    values = []
-    for line, row in body:
-        if len(row) != len(header):
-            raise InputError(f"{path} line {line}: {len(row)} field(s), the header has {len(header)}")
-        parsed = []
-        for name, text in zip(header, row):
-            try:
-                parsed.append(_cell(text))
-            except ValueError:
-                raise InputError(f"{path} line {line}, column {name!r}: not a number: {text!r}") from None
-        values.append(parsed)
-    data = np.array(values, dtype=float)
-    return _with_short_names({name: data[:, i] for i, name in enumerate(header)})
+    return _with_short_names({name: data[name] for name in names})
 
 
 def _npz_columns(path: Path) -> dict[str, np.ndarray]:

@@ -109,6 +109,40 @@ def test_csv_non_finite_values(tmp_path):
     assert np.isnan(back["a.x"][0]) and back["a.x"][1] == np.inf and back["a.x"][2] == -np.inf
 
 
+def test_csv_reader_takes_fmpy_booleans_and_quoted_numbers(tmp_path):
+    path = tmp_path / "fmpy.csv"
+    path.write_text('"time","c.in_box","p.x"\n0,True,"1.5"\n0.5,false,2\n\n1,TRUE,-3e-2\n', encoding="utf-8")
+    back = read_csv(path)
+    assert back.dtype.names == ("time", "c.in_box", "p.x")
+    np.testing.assert_array_equal(back["c.in_box"], [1.0, 0.0, 1.0])
+    np.testing.assert_array_equal(back["p.x"], [1.5, 2.0, -0.03])
+
+
+@pytest.mark.parametrize("text, message", [
+    ('"time","a"\n0,1\n1\n', r"bad\.csv line 3: 1 field\(s\), the header has 2"),
+    ('"time","a"\n0,1\n1,x\n', r"bad\.csv line 3, column 'a': not a number: 'x'"),
+    ('"time","a","b"\n0,1\n1,2\n', r"bad\.csv: 2 field\(s\) per row, the header has 3"),
+    ("", r"bad\.csv is empty \(no header line\)"),
+])
+def test_csv_reader_names_the_file_line_and_column_of_a_damaged_file(tmp_path, text, message):
+    from ipoc_cosim.errors import InputError
+
+    path = tmp_path / "bad.csv"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(InputError, match=message):
+        read_csv(path)
+
+
+def test_csv_reader_refuses_a_missing_or_binary_file_in_one_line(tmp_path):
+    from ipoc_cosim.errors import InputError
+
+    with pytest.raises(InputError, match="CSV file not found"):
+        read_csv(tmp_path / "nope.csv")
+    (tmp_path / "b.csv").write_bytes(b"\xff\xfe\x00time\n")
+    with pytest.raises(InputError, match="not a readable CSV text file"):
+        read_csv(tmp_path / "b.csv")
+
+
 # ----------------------------------------------------------------------------------
 # npz and CosimResult
 

@@ -18,6 +18,7 @@ from typing import BinaryIO
 import numpy as np
 
 from ..atomic import atomic_write
+from ..errors import InputError
 
 PathLike = str | os.PathLike
 
@@ -52,14 +53,56 @@ def write_csv(path: PathLike, data: np.ndarray) -> Path:
 
 
 def read_csv(path: PathLike) -> np.ndarray:
-    """Read a CSV written by :func:`write_csv` back into a float64 structured array."""
-    with open(path, encoding="utf-8") as handle:
-        names = next(csv.reader([handle.readline().rstrip("\r\n")]))
-        body = handle.read()
+    """A result CSV → float64 structured array of shape (n_rows,), one field per column.
+
+    The one reader of the format :func:`write_csv` writes; it also reads fmpy's result CSV (booleans
+    ``True``/``False`` as 1/0). A header-only file gives 0 rows. Raises InputError (one line naming the
+    file, and the line and column where it applies) for a missing, non-text, ragged or non-numeric file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"CSV file not found: {path}")
+    try:
+        with path.open(newline="", encoding="utf-8") as handle:
+            header = next(csv.reader([handle.readline()]), [])
+            body = handle.read()
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path} is not a readable CSV text file: {exc}") from None
+    names = [h.strip() for h in header]
+    if not names:
+        raise InputError(f"{path} is empty (no header line)")
     if not body.strip():
         return _from_matrix(np.empty((0, len(names))), names)
-    values = np.loadtxt(io.StringIO(body), delimiter=",", dtype=np.float64, ndmin=2)
+    try:
+        values = np.loadtxt(io.StringIO(body), delimiter=",", dtype=np.float64, ndmin=2)
+    except ValueError:  # not plain numbers: booleans, or a damaged file (say where)
+        values = _parse_rows(path, names, body)
+    if values.shape[1] != len(names):
+        raise InputError(f"{path}: {values.shape[1]} field(s) per row, the header has {len(names)}")
     return _from_matrix(values, names)
+
+
+_BOOLEANS = {"true": 1.0, "false": 0.0}
+
+
+def _parse_rows(path: Path, names: Sequence[str], body: str) -> np.ndarray:
+    """Row-by-row parse of a CSV body (after the header line) with line-precise errors."""
+    rows = []
+    for offset, row in enumerate(csv.reader(io.StringIO(body, newline=""))):
+        if not row:
+            continue
+        line = offset + 2
+        if len(row) != len(names):
+            raise InputError(f"{path} line {line}: {len(row)} field(s), the header has {len(names)}")
+        parsed = []
+        for name, text in zip(names, row):
+            cell = text.strip()
+            try:
+                parsed.append(_BOOLEANS.get(cell.lower()) if cell.lower() in _BOOLEANS else float(cell))
+            except ValueError:
+                raise InputError(f"{path} line {line}, column {name!r}: not a number: {text!r}") from None
+        rows.append(parsed)
+    return np.array(rows, dtype=np.float64).reshape(len(rows), len(names))
 
 
 def write_npz(path: PathLike, data: np.ndarray, metadata: dict[str, object]) -> Path:
