@@ -74,6 +74,48 @@ def test_cluster_equals_serial(serial_4x4, designs, sweep_fmus, tmp_path):
     assert_tables_equal(read_results(tmp_path / "sweep_results.csv"), b, COLUMN_NAMES)
 
 
+def test_sweeps_in_threads_of_one_process_give_their_serial_tables(serial_4x4, designs, sweep_fmus, client, tmp_path):
+    """Three sweeps at once from three threads: two start their own local clusters (start-ups are taken one
+    at a time), one uses the shared client; each table is its serial table, and the distributed loggers'
+    levels are what they were before (the sweeps silence them while they run)."""
+    import logging
+    import threading
+
+    serial = serial_4x4.table()
+    logger = logging.getLogger("distributed.client")
+    logger.setLevel(logging.INFO)
+    names = {"theorem1": "local_a", "theorem2": "local_b", "lqr": "shared"}
+    tables, errors = {}, {}
+
+    def sweep(controller: str, label: str) -> None:
+        how = {"client": client} if label == "shared" else {"workers": 1}
+        try:
+            tables[controller] = run_sweep(SweepSpec.from_text(GRID_4X4), {controller: designs[controller]},
+                                           tmp_path / label, settings=SweepSettings(stop=STOP),
+                                           fmus={"plant": sweep_fmus["plant"], controller: sweep_fmus[controller]},
+                                           batch_size=2, progress=False, figure=False, **how).table()
+        except BaseException as exc:  # noqa: BLE001 — reported by the assertion below
+            errors[label] = exc
+
+    threads = [threading.Thread(target=sweep, args=item) for item in names.items()]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=240)
+    assert not any(t.is_alive() for t in threads), "a sweep thread hung"
+    assert errors == {}
+    for k, controller in enumerate(names):
+        rows = slice(16 * k, 16 * (k + 1))  # the serial table holds the three controllers one after the other
+        assert list(serial["controller"][rows]) == [controller] * 16
+        got = tables[controller]
+        for c in NUMERIC_COLUMNS:
+            if c == "point_id":
+                continue
+            assert np.array_equal(got[c], serial[c][rows], equal_nan=got[c].dtype.kind == "f"), (controller, c)
+        assert list(got["status"]) == list(serial["status"][rows])
+    assert logger.level == logging.INFO
+
+
 def test_serial_outputs(serial_4x4):
     files = serial_4x4.files
     assert {"settings", "journal", "csv", "figure"} <= set(files)

@@ -486,3 +486,43 @@ def test_certified_lines_count_only_nominal_starts_inside(designs):
     assert lines[0].endswith("2 start(s) inside, 1 stabilised")
     assert c < 1.0 and lines[1].endswith("3 start(s) inside, 2 stabilised")   # the design ellipsoid x'Qx <= 1
     assert f"c* = {c:.4g}" in lines[0]
+
+
+# ---- quiet distributed loggers, from several threads ------------------------------------------------------
+def test_quiet_distributed_blocks_in_threads_restore_the_levels_from_before_the_first():
+    """Two sweeps' quiet blocks overlap and end in the other order: while either is active the loggers are
+    at the highest level asked for; afterwards at their levels from before (a logger made meanwhile at
+    NOTSET)."""
+    import logging
+    import threading
+
+    from ipoc_cosim.sweep.cluster import quiet_distributed
+
+    client, core = logging.getLogger("distributed.client"), logging.getLogger("distributed.core")
+    client.setLevel(logging.INFO)
+    core.setLevel(logging.NOTSET)
+    a_in, b_in, a_may_leave, b_left = (threading.Event() for _ in range(4))
+
+    def a() -> None:
+        with quiet_distributed(True, logging.ERROR):
+            a_in.set()
+            a_may_leave.wait(10)
+
+    def b() -> None:
+        a_in.wait(10)
+        with quiet_distributed(True, logging.CRITICAL):
+            b_in.set()
+            assert client.level == logging.CRITICAL
+        b_left.set()
+
+    ta, tb = threading.Thread(target=a), threading.Thread(target=b)
+    ta.start(), tb.start()
+    assert b_in.wait(10) and b_left.wait(10)
+    assert client.level == logging.ERROR == core.level  # A still active
+    late = logging.getLogger("distributed.made_meanwhile_by_a_test")
+    late.setLevel(logging.ERROR)
+    a_may_leave.set()
+    ta.join(10), tb.join(10)
+    assert (client.level, core.level, late.level) == (logging.INFO, logging.NOTSET, logging.NOTSET)
+    with quiet_distributed(False):
+        assert client.level == logging.INFO

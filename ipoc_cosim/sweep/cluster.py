@@ -75,7 +75,10 @@ def local_cluster(workers: int | None = None) -> Any:
         except BaseException as exc:  # noqa: BLE001 — handed to the caller below
             made["error"] = exc
 
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    # one start-up at a time in this process: the config override, the ignored SIGINT and the set of child
+    # processes counted while spawning are process-wide state (two threads starting clusters at once also
+    # met distributed half-importing its dashboard: "module 'distributed.dashboard' has no attribute 'scheduler'")
+    with _START_LOCK, dask.config.set({"distributed.worker.profile.enabled": False}):
         thread = threading.Thread(target=start, name="ipoc-cosim local cluster start", daemon=True)
         try:
             with _sigint_ignored_while_spawning(n, thread):
@@ -92,6 +95,8 @@ def local_cluster(workers: int | None = None) -> Any:
         raise made["error"]
     return made["cluster"]
 
+
+_START_LOCK = threading.Lock()
 
 #: Longest wait (s) for the local cluster's worker processes to be spawned while SIGINT is ignored.
 SPAWN_WAIT = 30.0
@@ -128,9 +133,13 @@ def quiet_logging() -> None:
     _set_distributed_levels(logging.ERROR)
 
 
+def _distributed_loggers() -> list[str]:
+    return ["distributed", *(n for n in list(logging.root.manager.loggerDict) if n.startswith("distributed."))]
+
+
 def _set_distributed_levels(level: "int | Mapping[str, int]") -> dict[str, int]:
     """Set the level of the ``distributed`` loggers (one level, or name → level); returns the old ones."""
-    names = ["distributed", *(n for n in list(logging.root.manager.loggerDict) if n.startswith("distributed."))]
+    names = _distributed_loggers()
     old = {n: logging.getLogger(n).level for n in names}
     for n in names:
         new = level.get(n, old[n]) if isinstance(level, Mapping) else level
@@ -140,15 +149,34 @@ def _set_distributed_levels(level: "int | Mapping[str, int]") -> dict[str, int]:
 
 @contextlib.contextmanager
 def quiet_distributed(active: bool, level: int = logging.ERROR) -> Iterator[None]:
-    """While active, the ``distributed`` loggers of this process are at ``level``; restored afterwards."""
-    old = _set_distributed_levels(level) if active else None
+    """While active, the ``distributed`` loggers of this process are at ``level`` at least; restored afterwards.
+
+    Safe for sweeps in several threads: while any block is active the loggers are at the highest level
+    asked for, and the levels from before the first block come back when the last one ends.
+    """
+    if not active:
+        yield
+        return
+    with _QUIET_LOCK:
+        if not _QUIET_LEVELS:
+            _QUIET_SAVED.clear()
+            _QUIET_SAVED.update(_set_distributed_levels(level))
+        _QUIET_LEVELS.append(level)
+        _set_distributed_levels(max(_QUIET_LEVELS))
     try:
         yield
     finally:
-        if old is not None:
-            _set_distributed_levels(old)
+        with _QUIET_LOCK:
+            _QUIET_LEVELS.remove(level)
+            if _QUIET_LEVELS:
+                _set_distributed_levels(max(_QUIET_LEVELS))
+            else:  # a logger made meanwhile gets its default (NOTSET: its parent's level)
+                _set_distributed_levels({n: _QUIET_SAVED.get(n, logging.NOTSET) for n in _distributed_loggers()})
 
 
+_QUIET_LOCK = threading.Lock()
+_QUIET_LEVELS: list[int] = []  # the levels of the active quiet_distributed blocks (all threads)
+_QUIET_SAVED: dict[str, int] = {}  # logger name → level from before the first active block
 
 
 # ---- existing schedulers ----------------------------------------------------------------------------
