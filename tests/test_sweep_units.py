@@ -526,3 +526,28 @@ def test_quiet_distributed_blocks_in_threads_restore_the_levels_from_before_the_
     assert (client.level, core.level, late.level) == (logging.INFO, logging.NOTSET, logging.NOTSET)
     with quiet_distributed(False):
         assert client.level == logging.INFO
+
+
+def test_a_ctrl_c_raised_as_a_batch_is_stored_counts_that_batch_as_saved_by_this_run(designs, tmp_path, monkeypatch):
+    """store.append defers a Ctrl-C until the journal and its rows agree, then raises it: the batch it just
+    stored is saved, and the report (and the interrupted line) must count it as computed by this run."""
+    from ipoc_cosim.sweep import SweepInterrupted, run_sweep
+    from ipoc_cosim.sweep.store import Store
+
+    original, calls = Store.append, []
+
+    def append_then_interrupt(self, rows):
+        original(self, rows)
+        calls.append(len(rows))
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(Store, "append", append_then_interrupt)
+    spec = SweepSpec.from_text({"phi0": "-0.5:0.5:3", "dphi0": 0, "x_d0": 0, "dx_d0": 0, "m0": 1.5, "m1": 0.3, "l": 0.3})
+    with pytest.raises(SweepInterrupted) as info:
+        run_sweep(spec, {"lqr": designs["lqr"]}, tmp_path, settings=SweepSettings(engine="reference", stop=0.1),
+                  serial=True, batch_size=1, progress=False, figure=False)
+    report = info.value.report
+    journal = (tmp_path / JOURNAL_FILE).read_text().splitlines()[1:]
+    assert calls == [1, 1] and len(journal) == len(report.rows) == report.computed == 2
+    assert "2 of 3 point(s) saved (2 by this run)" in str(info.value)

@@ -129,8 +129,10 @@ def _sigint_ignored_while_spawning(n: int, starter: threading.Thread) -> Iterato
 
 
 def quiet_logging() -> None:
-    """Set every ``distributed`` logger of this process to ERROR (run on the workers after a Ctrl-C)."""
-    _set_distributed_levels(logging.ERROR)
+    """Set every ``distributed`` logger of this process to CRITICAL (run on the workers after a Ctrl-C: a
+    worker still busy with a point when its scheduler closes logs its failed heartbeat as an ERROR with a
+    traceback, on the terminal the local cluster's workers share with the sweep)."""
+    _set_distributed_levels(logging.CRITICAL)
 
 
 def _distributed_loggers() -> list[str]:

@@ -431,6 +431,8 @@ def _execute(run: _Run, store: Store, spec: SweepSpec, designs: Mapping[str, Des
     finally:
         run.progress.close()
         report.rows = store.sorted_rows()
+        # from the store, not a running count: a Ctrl-C deferred by store.append is raised as it returns
+        report.computed = len(report.rows) - report.skipped
         report.remaining = report.n_points - len(report.rows)
         report.files = {"settings": store.settings_path, "journal": store.journal_path, **store.write_tables()}
         if figure and report.rows:
