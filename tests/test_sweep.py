@@ -458,38 +458,6 @@ def test_cli_sweep_resumes_and_refuses_changes(tmp_path, capsys):
     assert not (out / "sweep_heatmap.png").exists()
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["--controllers", "theorem3"], r"--controllers: unknown controller 'theorem3'; allowed: theorem1"),
-    (["--phi0", "2"], r"--phi0: 2 is outside the allowed range -pi/2 < phi0 < pi/2 rad"),
-    (["--x-d0", "1.5"], r"--x-d0: 1.5 is outside the allowed range \|x_d0\| < track limit 1 m"),
-    (["--m0", "0"], r"--m0: 0 is outside the allowed range 0 < m0 <= 1000 kg"),
-    (["--dphi0", "1:2"], r"--dphi0: a grid range is 'LO:HI:N'"),
-    (["--random", "4", "--phi0", "0,1"], r"--phi0: a random sample takes one fixed value or a range 'LO:HI'"),
-    (["--stop", "1", "--step", "0.3"], r"--step 0.3 s does not divide --stop 1 s"),
-    (["--tol", "-1"], r"--tol must be a finite number > 0"),
-    (["--workers", "0"], r"--workers must be an integer >= 1"),
-    (["--serial", "--scheduler", "tcp://localhost:8786"], r"--serial and --scheduler exclude each other"),
-    (["--scheduler", "no address"], r"--scheduler: expected tcp://host:port, host:port or a scheduler file"),
-    (["--scheduler", "missing/scheduler.json"], r"--scheduler: scheduler file not found"),
-    (["--scheduler", "http://localhost:8786"], r"--scheduler: unknown address"),
-    (["--wait-workers", "0", "--scheduler", "tcp://localhost:8786"], r"--wait-workers must be an integer >= 1"),
-    (["--timeout", "0", "--scheduler", "tcp://localhost:8786"], r"--timeout must be a number of seconds > 0"),
-    (["--retries", "-1"], r"--retries must be an integer >= 0"),
-    (["--serial", "--workers", "2"], r"--workers sets the size of the local cluster; it does not combine"),
-    (["--batch-size", "0"], r"--batch-size must be an integer >= 1"),
-    (["--limit", "-3"], r"--limit must be an integer >= 1"),
-    (["--random", "3", "--phi0", "0:1:3"], r"--phi0: a random sample takes a range 'LO:HI'"),
-    (["--design", "missing.json"], r"--design: file not found"),
-])
-def test_cli_bad_input_is_one_line_value_error(argv, match, tmp_path):
-    base = ["sweep", "--engine", "reference", "--controllers", "lqr", "--phi0", "0.1", "--dphi0", "0",
-            "--stop", "1", "--quiet", "--out", str(tmp_path / "bad")]
-    with pytest.raises(ValueError, match=match) as err:
-        _cli(base + argv)
-    assert "\n" not in str(err.value)
-    assert not (tmp_path / "bad" / JOURNAL_FILE).exists()
-
-
 def test_sweep_out_is_a_file(tmp_path, designs):
     f = tmp_path / "file"
     f.write_text("x")

@@ -116,6 +116,13 @@ def _run_main(argv: list[str], capsys) -> tuple[int, str, str]:
     (["--serial", "--workers", "2"], r"--workers sets the size of the local cluster"),
     (["--batch-size", "0"], r"--batch-size must be an integer >= 1"),
     (["--design", "missing.json"], r"--design: file not found"),
+    (["--x-d0", "1.5"], r"--x-d0: 1.5 is outside the allowed range \|x_d0\| < track limit 1 m"),
+    (["--m0", "0"], r"--m0: 0 is outside the allowed range 0 < m0 <= 1000 kg"),
+    (["--random", "4", "--phi0", "0,1"], r"--phi0: a random sample takes one fixed value or a range 'LO:HI'"),
+    (["--tol", "-1"], r"--tol must be a finite number > 0"),
+    (["--workers", "0"], r"--workers must be an integer >= 1"),
+    (["--serial", "--scheduler", "tcp://localhost:8786"], r"--serial and --scheduler exclude each other"),
+    (["--limit", "-3"], r"--limit must be an integer >= 1"),
 ])
 def test_bad_input_exits_2_with_one_error(argv, message, tmp_path, capsys):
     out = tmp_path / "bad"

@@ -19,66 +19,19 @@
  * use-after-free that can corrupt the heap ("free(): corrupted unsorted chunks"). dlclose() does not help:
  * the binary defines GNU unique symbols, so glibc never unloads it. Reset early, both find it empty.
  */
-#include <dlfcn.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
-#include "fmi2FunctionTypes.h"
-
-static void host_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
-                        fmi2String category, fmi2String message, ...)
-{
-    (void)env;
-    va_list args;
-    va_start(args, message);
-    fprintf(stderr, "[%s] %s (status %d): ", instance ? instance : "?", category ? category : "", (int)status);
-    vfprintf(stderr, message, args);
-    fputc('\n', stderr);
-    va_end(args);
-}
+#define HOST_NAME "fmu_host"
+#include "host_common.h"
 
 typedef void release_state_type(void);
 static release_state_type *release_state = NULL; /* pythonfmu's finalizePythonInterpreter, if exported */
 
 /* the end of the process once the FMU's binary is loaded: release pythonfmu's state, then exit */
-static void finish(int status)
+static void host_exit(int status)
 {
     if (release_state != NULL)
         release_state();
     exit(status);
 }
-
-static void *symbol(void *lib, const char *name)
-{
-    void *p = dlsym(lib, name);
-    if (p == NULL) {
-        fprintf(stderr, "fmu_host: symbol %s not found: %s\n", name, dlerror());
-        finish(3);
-    }
-    return p;
-}
-
-static double number(const char *text)
-{
-    char *end = NULL;
-    double v = strtod(text, &end);
-    if (end == text || *end != '\0') {
-        fprintf(stderr, "fmu_host: not a number: %s\n", text);
-        finish(2);
-    }
-    return v;
-}
-
-#define CHECK(call, what)                                                   \
-    do {                                                                    \
-        fmi2Status s_ = (call);                                             \
-        if (s_ > fmi2Warning) {                                             \
-            fprintf(stderr, "fmu_host: %s returned status %d\n", what, s_); \
-            finish(1);                                                      \
-        }                                                                   \
-    } while (0)
 
 int main(int argc, char **argv)
 {
@@ -115,7 +68,7 @@ int main(int argc, char **argv)
     fmi2Component c = instantiate("c_host", fmi2CoSimulation, argv[4], argv[3], &callbacks, fmi2False, fmi2True);
     if (c == NULL) {
         fprintf(stderr, "fmu_host: fmi2Instantiate failed\n");
-        finish(1);
+        host_exit(1);
     }
     CHECK(setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment");
     CHECK(enter(c), "fmi2EnterInitializationMode");
@@ -130,5 +83,5 @@ int main(int argc, char **argv)
     }
     CHECK(terminate(c), "fmi2Terminate");
     free_instance(c);
-    finish(0);
+    host_exit(0);
 }

@@ -14,13 +14,10 @@
  *               VR_PLANT(u x_d dx_d phi dphi x_d0 dx_d0 phi0 dphi0)  VR_CONTROLLER(x_d dx_d phi dphi u)
  * exit code 0 on success, 1 on an FMI error status, 2 on bad arguments, 3 if a library or symbol is missing.
  */
-#include <dlfcn.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
+#define HOST_NAME "native_host"
+#include "host_common.h"
 
-#include "fmi2FunctionTypes.h"
+static void host_exit(int status) { exit(status); }
 
 typedef struct {
     void *lib;
@@ -35,35 +32,13 @@ typedef struct {
     fmi2FreeInstanceTYPE *free_instance;
 } Api;
 
-static void host_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
-                        fmi2String category, fmi2String message, ...)
-{
-    (void)env;
-    va_list args;
-    va_start(args, message);
-    fprintf(stderr, "[%s] %s (status %d): ", instance ? instance : "?", category ? category : "", (int)status);
-    vfprintf(stderr, message, args);
-    fputc('\n', stderr);
-    va_end(args);
-}
-
-static void *symbol(void *lib, const char *name)
-{
-    void *p = dlsym(lib, name);
-    if (p == NULL) {
-        fprintf(stderr, "native_host: symbol %s not found: %s\n", name, dlerror());
-        exit(3);
-    }
-    return p;
-}
-
 static Api load(const char *path)
 {
     Api api;
     api.lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (api.lib == NULL) {
         fprintf(stderr, "native_host: cannot load %s: %s\n", path, dlerror());
-        exit(3);
+        host_exit(3);
     }
     *(void **)(&api.instantiate) = symbol(api.lib, "fmi2Instantiate");
     *(void **)(&api.setup) = symbol(api.lib, "fmi2SetupExperiment");
@@ -76,26 +51,6 @@ static Api load(const char *path)
     *(void **)(&api.free_instance) = symbol(api.lib, "fmi2FreeInstance");
     return api;
 }
-
-static double number(const char *text)
-{
-    char *end = NULL;
-    double v = strtod(text, &end);
-    if (end == text || *end != '\0') {
-        fprintf(stderr, "native_host: not a number: %s\n", text);
-        exit(2);
-    }
-    return v;
-}
-
-#define CHECK(call, what)                                                         \
-    do {                                                                          \
-        fmi2Status s_ = (call);                                                   \
-        if (s_ > fmi2Warning) {                                                   \
-            fprintf(stderr, "native_host: %s returned status %d\n", what, s_);    \
-            return 1;                                                             \
-        }                                                                         \
-    } while (0)
 
 int main(int argc, char **argv)
 {
