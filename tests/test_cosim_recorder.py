@@ -122,7 +122,7 @@ def test_csv_reader_takes_fmpy_booleans_and_quoted_numbers(tmp_path):
     ('"time","a"\n0,1\n1\n', r"bad\.csv line 3: 1 field\(s\), the header has 2"),
     ('"time","a"\n0,1\n1,x\n', r"bad\.csv line 3, column 'a': not a number: 'x'"),
     ('"time","a","b"\n0,1\n1,2\n', r"bad\.csv: 2 field\(s\) per row, the header has 3"),
-    ("", r"bad\.csv is empty \(no header line\)"),
+    ("", r"bad\.csv is not a result CSV \(the file is empty\)"),
 ])
 def test_csv_reader_names_the_file_line_and_column_of_a_damaged_file(tmp_path, text, message):
     from ipoc_cosim.errors import InputError

@@ -70,7 +70,7 @@ def read_csv(path: PathLike) -> np.ndarray:
         raise InputError(f"{path} is not a readable CSV text file: {exc}") from None
     names = [h.strip() for h in header]
     if not names:
-        raise InputError(f"{path} is empty (no header line)")
+        raise InputError(f"{path} is not a result CSV (the file is empty)")
     if not body.strip():
         return _from_matrix(np.empty((0, len(names))), names)
     try:
