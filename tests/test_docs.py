@@ -142,3 +142,48 @@ def test_design_page_numbers_are_what_design_prints(argv, printed, quoted, capsy
     page = re.search(quoted, (ROOT / "docs" / "design.md").read_text(encoding="utf-8"))
     assert got and page, (argv, printed, quoted)
     assert _agrees(page.group(1), float(got.group(1))), f"docs/design.md says {page.group(1)}, {argv} prints {got.group(1)}"
+
+
+# ---- docs/sweeps.md: the sweep's outcome table and region lines, the RoA block --------------------------
+SWEEPS = ROOT / "docs" / "sweeps.md"
+_LABELS = {"Theorem 1": "theorem1", "Theorem 2": "theorem2", "LQR": "lqr"}
+
+
+def _text_blocks(text: str) -> list[list[str]]:
+    return [block.strip("\n").splitlines() for block in re.findall(r"```text\n(.*?)```", text, flags=re.S)]
+
+
+def test_the_roa_block_is_what_the_stored_roa_file_prints():
+    from ipoc_cosim.sweep.roa import read_roa, roa_lines
+
+    areas = read_roa(ROOT / "docs" / "roa_paper_designs.json")
+    assert [a.controller for a in areas] == ["theorem1", "theorem2", "lqr"] and all(a.points == 10_000 for a in areas)
+    text = SWEEPS.read_text(encoding="utf-8")
+    assert roa_lines(areas) in _text_blocks(text)
+    ratios = {a.controller: a.ratio for a in areas}
+    assert (f"about 1/{round(ratios['theorem1'])} (Theorem 1) and 1/{round(ratios['theorem2'])} (Theorem 2)"
+            in " ".join(text.split()))
+    t2 = {a.controller: a for a in areas}["theorem2"]
+    assert t2.ellipsoid_stabilised < t2.ellipsoid_inside  # "not all of them are stabilised"
+
+
+@pytest.mark.slow
+def test_the_sweep_table_and_region_lines_are_what_the_default_grid_gives(tmp_path, capsys):
+    """The default grid rerun serially on the batch engine (bit-identical to the FMU engine: test_sweep.py)."""
+    from ipoc_cosim.cli import main
+
+    assert main(["sweep", "--engine", "batch", "--serial", "--quiet", "--no-figure", "--out", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    text = SWEEPS.read_text(encoding="utf-8")
+    table = re.search(r"\| controller \| stabilised \| diverged \| track limit \(1 m\) exceeded \| left the box \|\n"
+                      r"\|[-|]+\|\n((?:\|.*\|\n)+)", text)
+    assert table, "the outcome table is missing from docs/sweeps.md"
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in table[1].splitlines()]
+    assert [r[0] for r in rows] == list(_LABELS)
+    for label, stabilised, diverged, track, box in rows:
+        n_stab, n_all = stabilised.split(" / ")
+        line = next(p for p in printed if p.split()[:1] == [_LABELS[label]] and " points: " in p)
+        assert (f"{n_all} points: {n_stab} stabilised" in line and f" {diverged} diverged" in line
+                and f"track limit exceeded {track}, left the box {box}" in line), (label, line)
+    region = next(b for b in _text_blocks(text) if "certified region" in b[0])
+    assert all(line in printed for line in region), "\n".join(printed)

@@ -192,6 +192,17 @@ def test_cli_roa_prints_and_stores_the_ratio(tmp_path, capsys):
     t2 = doc["controllers"]["theorem2"]
     assert t2["ratio"] == pytest.approx(t2["converged_area"] / t2["certified_area"])
     assert f"{t2['ratio']:.3f}" in text
+    from ipoc_cosim.sweep.roa import read_roa, roa_lines
+
+    areas = read_roa(out / "sweep_roa.json")
+    assert all(line in text.splitlines() for line in roa_lines(areas))  # the file gives back what was printed
+    by_name = {a.controller: a for a in areas}
+    e = by_name["theorem2"]  # the design ellipsoid's counts agree with the certified-region lines
+    assert 0 < e.ellipsoid_inside and f"{e.ellipsoid_inside} start(s) inside, {e.ellipsoid_stabilised} stabilised" in text
+    assert by_name["lqr"].ellipsoid_inside is None
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(ValueError, match="bad.json is not a RoA file written by sweep --roa"):
+        read_roa(tmp_path / "bad.json")
     settings = json.loads((out / "sweep_settings.json").read_text())
     assert settings["key"]["settings"]["engine"] == "batch"
     assert settings["key"]["spec"]["axes"]["phi0"]["values"][0] == -1.5

@@ -50,6 +50,8 @@ class RoaArea:
     inside_stabilised: int | None
     covers: bool | None
     certified: bool | None
+    ellipsoid_inside: int | None = None  # starts in the design ellipsoid {x'Qx <= 1} (designs with an x0)
+    ellipsoid_stabilised: int | None = None
 
 
 def roa_axes(designs: Mapping[str, Design], size: int = ROA_SIZE) -> dict[str, str]:
@@ -92,8 +94,11 @@ def roa_areas(spec: SweepSpec, designs: Mapping[str, Design], rows: Sequence[Map
         inside = [r for r in mine if r["V0"] <= region.c]
         covers = bool(region.slice_phi <= max(abs(phi[0]), abs(phi[-1])) and
                       region.slice_dphi <= max(abs(dphi[0]), abs(dphi[-1])))
+        ellipsoid = [r for r in mine if r["V0"] <= 1.0] if design.x0 else None
         out.append(RoaArea(name, len(mine), stab, cell, stab * cell, cert, stab * cell / cert, len(inside),
-                           sum(bool(r["stabilised"]) for r in inside), covers, region.certified))
+                           sum(bool(r["stabilised"]) for r in inside), covers, region.certified,
+                           None if ellipsoid is None else len(ellipsoid),
+                           None if ellipsoid is None else sum(bool(r["stabilised"]) for r in ellipsoid)))
     return out
 
 
@@ -109,6 +114,9 @@ def roa_lines(areas: Sequence[RoaArea]) -> list[str]:
         note += "" if a.certified else "; printed T-S model: not a certificate"
         lines.append(f"{head}; certified {a.certified_area:.4g} rad^2/s; converged / certified = {a.ratio:.3f} "
                      f"({a.inside_stabilised}/{a.inside} certified starts stabilised{note})")
+        if a.ellipsoid_inside is not None:
+            lines.append(f"  {'':10s} design ellipsoid x'Qx <= 1 (not a certificate outside the box): "
+                         f"{a.ellipsoid_stabilised}/{a.ellipsoid_inside} starts inside stabilised")
     return lines
 
 
@@ -117,3 +125,12 @@ def write_roa(path: "str | Path", areas: Sequence[RoaArea], spec: SweepSpec) -> 
     doc = {"grid": {a: spec.axes[a].to_dict() for a in ("phi0", "dphi0")},
            "controllers": {a.controller: asdict(a) for a in areas}}
     return atomic_write_text(Path(path), json.dumps(doc, indent=1) + "\n")
+
+
+def read_roa(path: "str | Path") -> list[RoaArea]:
+    """The areas :func:`write_roa` wrote, in its order. Raises InputError (one line) for another file."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+        return [RoaArea(**entry) for entry in doc["controllers"].values()]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise InputError(f"{path} is not a RoA file written by sweep --roa: {exc}") from None
