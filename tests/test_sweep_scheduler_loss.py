@@ -12,6 +12,7 @@ import contextlib
 
 import pytest
 from distributed import Client, LocalCluster
+from distributed.client import FutureCancelledError
 from distributed.comm.core import CommClosedError
 
 from ipoc_cosim.sweep import runner
@@ -42,7 +43,8 @@ CLOSED = CommClosedError("in <TCP (closed) ConnectionPool.gather local=tcp://127
                          "ConnectionResetError: [Errno 104] Connection reset by peer")
 
 
-@pytest.mark.parametrize("exc", [CLOSED, ConnectionResetError(104, "reset"), asyncio.CancelledError(), None])
+@pytest.mark.parametrize("exc", [CLOSED, ConnectionResetError(104, "reset"), asyncio.CancelledError(),
+                                 FutureCancelledError("call-1", reason="stimulus"), None])
 def test_a_connection_failure_with_an_unreachable_scheduler_is_lost_while_status_still_says_running(probe, exc):
     client = _Client(reachable=False)
     assert runner._is_lost(client, _Future(exc), exc)
@@ -60,6 +62,16 @@ def test_a_connection_failure_with_a_reachable_scheduler_is_not_lost(probe, exc)
 def test_a_task_exception_is_never_a_lost_scheduler_and_costs_no_round_trip(probe, exc):
     client = _Client(reachable=False)
     assert not runner._is_lost(client, _Future(exc))
+    assert client.probes == 0
+
+
+def test_a_future_cancelled_because_the_scheduler_connection_was_lost_is_lost_without_a_round_trip(probe):
+    """What CI met under load: distributed's FutureCancelledError (concurrent.futures', not asyncio's,
+    CancelledError) with reason "scheduler-connection-lost", raised by a result fetch."""
+    exc = FutureCancelledError("call-3b77", reason="scheduler-connection-lost")
+    assert isinstance(exc, runner._CONNECTION_FAILURES)
+    client = _Client(reachable=True)
+    assert runner._is_lost(client, _Future(exc), exc)
     assert client.probes == 0
 
 

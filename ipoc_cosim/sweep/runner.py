@@ -30,6 +30,7 @@ raises :class:`SweepInterrupted` (a KeyboardInterrupt) carrying the report.
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import dataclasses
 import functools
 import hashlib
@@ -620,9 +621,12 @@ def _run_dask(run: _Run) -> None:
                 with quiet_distributed(True):
                     _store_finished(run, futures, ran)
                 raise
-            except (OSError, asyncio.CancelledError, TimeoutError) as exc:
-                # a closed comm anywhere in the loop (not only in a result fetch) after the scheduler died
-                if _is_lost(client, None, exc):
+            except (InputError, RunError):  # ours, SchedulerLost included: already one line
+                raise
+            except Exception as exc:
+                # whatever distributed raises in the loop once the scheduler died (a closed comm, a future
+                # cancelled for a lost connection, ...) is that loss; anything else while it answers is not
+                if _is_lost(client, None, exc) or not _scheduler_reachable(client):
                     raise SchedulerLost(_address(client), report) from None
                 raise
         finally:
@@ -653,6 +657,12 @@ def _address(client: Any) -> str:
         return "(address unknown)"
 
 
+#: what a future's result or the as-completed loop raises when its connection (not its task) fails: a closed
+#: comm (OSError), a timeout, or a cancellation (distributed's FutureCancelledError is concurrent.futures',
+#: not asyncio's, CancelledError; "scheduler-connection-lost" is its reason when the scheduler died)
+_CONNECTION_FAILURES = (OSError, TimeoutError, asyncio.CancelledError, concurrent.futures.CancelledError)
+
+
 def _is_lost(client: Any, fut: Any, exc: BaseException | None = None) -> bool:
     """Whether ``fut`` failed because the scheduler went away (not because its task failed).
 
@@ -667,9 +677,10 @@ def _is_lost(client: Any, fut: Any, exc: BaseException | None = None) -> bool:
             exc = fut.exception(timeout=0)
         except Exception as e:  # noqa: BLE001 — CancelledError carries the reason
             exc = e
-    if "scheduler-connection-lost" in repr(exc) or "lost the connection" in str(exc):
+    text = f"{exc!r} {exc}"
+    if "scheduler-connection-lost" in text or "lost the connection" in text:
         return True
-    if exc is None or isinstance(exc, (OSError, asyncio.CancelledError, TimeoutError)):
+    if exc is None or isinstance(exc, _CONNECTION_FAILURES):
         return not _scheduler_reachable(client)
     return False
 
@@ -692,7 +703,7 @@ def _collect(run: _Run, fut: Any, c: int, ids: list[int], refusals: int, client:
             raise SchedulerLost(_address(client), report)
         try:
             kind, addr, payload = fut.result()
-        except (OSError, asyncio.CancelledError, TimeoutError) as exc:
+        except _CONNECTION_FAILURES as exc:
             if _is_lost(client, fut, exc):
                 raise SchedulerLost(_address(client), report) from None
             raise
