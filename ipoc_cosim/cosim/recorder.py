@@ -96,9 +96,9 @@ def _parse_rows(path: Path, names: Sequence[str], body: str) -> np.ndarray:
             raise InputError(f"{path} line {line}: {len(row)} field(s), the header has {len(names)}")
         parsed = []
         for name, text in zip(names, row):
-            cell = text.strip()
+            cell = text.strip().lower()
             try:
-                parsed.append(_BOOLEANS.get(cell.lower()) if cell.lower() in _BOOLEANS else float(cell))
+                parsed.append(_BOOLEANS[cell] if cell in _BOOLEANS else float(cell))
             except ValueError:
                 raise InputError(f"{path} line {line}, column {name!r}: not a number: {text!r}") from None
         rows.append(parsed)

@@ -48,6 +48,9 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+_START_LOCK = threading.Lock()  # local_cluster: one start-up at a time in this process
+
+
 def local_cluster(workers: int | None = None) -> Any:
     """A ``dask.distributed.LocalCluster`` for sweeps: ``workers`` processes (default :func:`default_workers`),
     one thread each, the scheduler's HTTP server (dashboard) on a random local port (distributed runs it even
@@ -95,8 +98,6 @@ def local_cluster(workers: int | None = None) -> Any:
         raise made["error"]
     return made["cluster"]
 
-
-_START_LOCK = threading.Lock()
 
 #: Longest wait (s) for the local cluster's worker processes to be spawned while SIGINT is ignored.
 SPAWN_WAIT = 30.0
@@ -149,6 +150,11 @@ def _set_distributed_levels(level: "int | Mapping[str, int]") -> dict[str, int]:
     return old
 
 
+_QUIET_LOCK = threading.Lock()
+_QUIET_LEVELS: list[int] = []  # the levels of the active quiet_distributed blocks (all threads)
+_QUIET_SAVED: dict[str, int] = {}  # logger name → level from before the first active block
+
+
 @contextlib.contextmanager
 def quiet_distributed(active: bool, level: int = logging.ERROR) -> Iterator[None]:
     """While active, the ``distributed`` loggers of this process are at ``level`` at least; restored afterwards.
@@ -162,7 +168,7 @@ def quiet_distributed(active: bool, level: int = logging.ERROR) -> Iterator[None
     with _QUIET_LOCK:
         if not _QUIET_LEVELS:
             _QUIET_SAVED.clear()
-            _QUIET_SAVED.update(_set_distributed_levels(level))
+            _QUIET_SAVED.update({n: logging.getLogger(n).level for n in _distributed_loggers()})
         _QUIET_LEVELS.append(level)
         _set_distributed_levels(max(_QUIET_LEVELS))
     try:
@@ -174,11 +180,6 @@ def quiet_distributed(active: bool, level: int = logging.ERROR) -> Iterator[None
                 _set_distributed_levels(max(_QUIET_LEVELS))
             else:  # a logger made meanwhile gets its default (NOTSET: its parent's level)
                 _set_distributed_levels({n: _QUIET_SAVED.get(n, logging.NOTSET) for n in _distributed_loggers()})
-
-
-_QUIET_LOCK = threading.Lock()
-_QUIET_LEVELS: list[int] = []  # the levels of the active quiet_distributed blocks (all threads)
-_QUIET_SAVED: dict[str, int] = {}  # logger name → level from before the first active block
 
 
 # ---- existing schedulers ----------------------------------------------------------------------------

@@ -406,7 +406,6 @@ def _prepare(store: Store, spec: SweepSpec, designs: Mapping[str, Design], point
         if not rows:
             return
         store.append(rows)
-        report.computed += len(rows)
         progress.update(len(rows))
         if on_batch is not None:
             on_batch(len(store.rows), n_points)
@@ -432,7 +431,7 @@ def _execute(run: _Run, store: Store, spec: SweepSpec, designs: Mapping[str, Des
     finally:
         run.progress.close()
         report.rows = store.sorted_rows()
-        # from the store, not a running count: a Ctrl-C deferred by store.append is raised as it returns
+        # derived from the store, the one count (a Ctrl-C deferred by store.append is raised as it returns)
         report.computed = len(report.rows) - report.skipped
         report.remaining = report.n_points - len(report.rows)
         report.files = {"settings": store.settings_path, "journal": store.journal_path, **store.write_tables()}
@@ -623,7 +622,7 @@ def _run_dask(run: _Run) -> None:
                 raise
             except (InputError, RunError):  # ours, SchedulerLost included: already one line
                 raise
-            except Exception as exc:
+            except (Exception, asyncio.CancelledError) as exc:  # the latter is a BaseException
                 # whatever distributed raises in the loop once the scheduler died (a closed comm, a future
                 # cancelled for a lost connection, ...) is that loss; anything else while it answers is not
                 if _is_lost(client, None, exc) or not _scheduler_reachable(client):
@@ -701,12 +700,7 @@ def _collect(run: _Run, fut: Any, c: int, ids: list[int], refusals: int, client:
     if fut.status == "finished":
         if getattr(client, "status", "running") != "running":
             raise SchedulerLost(_address(client), report)
-        try:
-            kind, addr, payload = fut.result()
-        except _CONNECTION_FAILURES as exc:
-            if _is_lost(client, fut, exc):
-                raise SchedulerLost(_address(client), report) from None
-            raise
+        kind, addr, payload = fut.result()  # a fetch failing for a lost scheduler: see _run_dask's loop
         if kind == "rows":
             run.record(payload)
             ran.add(addr)
