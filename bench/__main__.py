@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ipoc_cosim.atomic import atomic_write_text
 from ipoc_cosim.fmu.build import FMI3_SUBDIR, NATIVE_SUBDIR, build_all, native_unavailable
-from ipoc_cosim.paper import paper_designs
+from ipoc_cosim.paper import PAPER, paper_designs, whose
 
 from . import accuracy_bench, conservatism_bench, cosim_bench, design_bench, lmi_bench, memory_bench
 from .common import machine
@@ -83,7 +83,8 @@ def main(argv=None) -> int:
     designs = paper_designs("exact")
     why_not = native_unavailable()
     with tempfile.TemporaryDirectory() as tmp:
-        fmus = build_all(Path(tmp) / "fmu", designs, backend="both" if why_not is None else "pythonfmu",
+        fmus = build_all(Path(tmp) / "fmu", designs, params=PAPER.params, x0=PAPER.x0, whose=whose(PAPER.params),
+                         backend="both" if why_not is None else "pythonfmu",
                          fmi="both" if why_not is None else "2")
         native3_prefix = f"{NATIVE_SUBDIR}/{FMI3_SUBDIR}/"
         native3 = {k.removeprefix(native3_prefix): p for k, p in fmus.items() if k.startswith(native3_prefix)}

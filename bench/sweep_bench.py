@@ -33,7 +33,7 @@ from typing import Mapping
 import numpy as np
 
 from ipoc_cosim.fmu import build_all, controller_model_name
-from ipoc_cosim.paper import paper_designs
+from ipoc_cosim.paper import PAPER, paper_designs
 from ipoc_cosim.sweep import NUMERIC_COLUMNS, SweepSettings, SweepSpec, local_cluster, run_sweep
 
 GRID = {"phi0": "-1:1:6", "dphi0": "-6:6:6", "x_d0": 0, "dx_d0": 0}
@@ -191,7 +191,7 @@ def run(repeats: int = 3, fmu_dir: "str | os.PathLike[str] | None" = None) -> di
     p = designs["theorem2"].params
     with tempfile.TemporaryDirectory(prefix="sweep_bench_") as tmp:
         tmp = Path(tmp)
-        paths = build_all(tmp / "fmu", designs)
+        paths = build_all(tmp / "fmu", designs, x0=PAPER.x0)
         fmus = {k: v.read_bytes() for k, v in paths.items()}
         out = {"cluster": run_cluster(designs, fmus, tmp, repeats), "batch": run_batch_map(designs, tmp)}
         subset = {"theorem2": designs["theorem2"]}
@@ -202,7 +202,7 @@ def run(repeats: int = 3, fmu_dir: "str | os.PathLike[str] | None" = None) -> di
 
             why = native_unavailable()
             if why is None:
-                build_all(tmp / "fmu", subset, backend="native")
+                build_all(tmp / "fmu", subset, x0=PAPER.x0, backend="native")
                 out["fmu_engine"]["native"] = fmu_engine_rate(tmp / "fmu" / NATIVE_SUBDIR, subset, spec, settings)
             else:
                 out["fmu_engine_native_note"] = f"not run: {why}"

@@ -3,11 +3,13 @@
 * ``docs/design.md``: between ``<!-- BEGIN: <command> -->`` and ``<!-- END: <command> -->`` the table that
   ``ipoc-cosim run`` and ``ipoc-cosim run --model paper`` print (``tests/test_figures.py`` compares with a
   fresh run);
-* ``docs/fmus.md``: ``python -m ipoc_cosim.fmu --markdown`` (``tests/test_docs_fmus.py``);
+* ``docs/fmus.md``: :func:`ipoc_cosim.fmu.docs.markdown` of the paper's plant (``python docs/generate.py --fmus``
+  writes it alone; ``tests/test_docs_fmus.py``);
 * ``bench/README.md``: ``python -m bench --report`` (the tables of ``bench/results.json`` and how to read
   them; ``tests/test_docs.py``).
 
-Usage: ``python docs/generate.py [--no-run]`` (``--no-run``: skip the two ``run`` tables, about 45 s).
+Usage: ``python docs/generate.py [--no-run | --fmus]`` (``--no-run``: skip the two ``run`` tables, about 45 s;
+``--fmus``: docs/fmus.md only).
 """
 from __future__ import annotations
 
@@ -53,16 +55,30 @@ def bench_readme() -> str:
     return report
 
 
+#: What docs/fmus.md says of the plant table's start values.
+FMUS_STARTS_NOTE = ("Start values: the paper's case (`ipoc_cosim.paper.PAPER`) and h_max = 1 ms, as "
+                    "`ipoc-cosim build` builds it; `build_plant_fmu(dest, params=..., x0=..., h_max=...)` builds "
+                    "another.")
+
+
 def fmus_markdown() -> str:
-    """docs/fmus.md as it should be now."""
-    return subprocess.run([sys.executable, "-m", "ipoc_cosim.fmu", "--markdown"], cwd=ROOT, capture_output=True,
-                          text=True, timeout=300, check=True).stdout
+    """docs/fmus.md as it should be now: the variable reference with the paper's plant."""
+    from ipoc_cosim.fmu.docs import markdown
+    from ipoc_cosim.fmu.interface import plant_interface
+    from ipoc_cosim.paper import PAPER
+
+    return markdown(plant_interface(PAPER.params, PAPER.x0, 1e-3), FMUS_STARTS_NOTE)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-run", action="store_true", help="skip the tables of ipoc-cosim run (docs/design.md)")
+    ap.add_argument("--fmus", action="store_true", help="write docs/fmus.md only")
     args = ap.parse_args(argv)
+    if args.fmus:
+        (ROOT / "docs" / "fmus.md").write_text(fmus_markdown(), encoding="utf-8")
+        print("wrote docs/fmus.md")
+        return 0
     if not args.no_run:
         text = DESIGN.read_text(encoding="utf-8")
         with tempfile.TemporaryDirectory(prefix="ipoc_docs_") as tmp:

@@ -7,7 +7,7 @@ The names a user needs, in the order of the work::
 
     model = paper_model("exact")                                  # the T–S model of eq. (4), g = 9.81 m/s^2
     design = theorem2(model, alpha=0.9, lam=7.0, x0=PAPER.x0)     # Design: K (16, 4), Z, Q, certificate
-    fmus = build_all("build/fmu", {"theorem2": design})           # plant and controller FMUs
+    fmus = build_all("build/fmu", {"theorem2": design}, x0=PAPER.x0)  # plant (its x0) and controller FMUs
     result = simulate(closed_loop_system(fmus["plant"], fmus["theorem2"]), stop_time=10.0, step=1e-3)
 
 Every name is imported on first use (PEP 562), so ``import ipoc_cosim`` loads neither cvxpy nor fmpy nor dask.

@@ -25,14 +25,14 @@ import numpy as np
 from . import reference
 from .atomic import atomic_write_text, check_output_dir
 from .checks import finite, finite_or_none, fits_memory, positive
-from .closed_loop import PLANT, Diverged, assess, closed_loop_system, diverged_stop, trajectory_columns, x0_parameters
+from .closed_loop import PLANT, Diverged, assess, closed_loop_system, diverged_stop, trajectory_columns
 from .cosim import count_steps, simulate
 from .design import Design
 from .errors import InputError, RunError
 from .fmu.build import FMI3_SUBDIR, NATIVE_SUBDIR, build_all, native_unavailable
 from .fmu.errors import FmuBuildError
 from .metrics import metrics
-from .paper import PAPER, REPORTED, paper_model, run_designs
+from .paper import PAPER, REPORTED, paper_model, run_designs, whose
 from .params import STATE_NAMES, Params
 from .plots import plot_runs
 
@@ -238,17 +238,18 @@ def _run_into(out: Path, variant: str, stop_time: float, step: float, algorithm:
     designs = dict(designs) if designs is not None else run_designs(variant, params=params)
     t_design = time.perf_counter() - t0
     report(f"run: designs done in {t_design:.1f} s; building {len(designs) + 1} FMUs ...")
-    fmus = build_all(out / "fmu", designs)
+    plant_params = params or PAPER.params
+    case = {"params": plant_params, "x0": PAPER.x0, "whose": whose(plant_params)}  # the plant FMU's start values
+    fmus = build_all(out / "fmu", designs, **case)
     t_build = time.perf_counter() - t0 - t_design
     report(f"run: FMUs built in {t_build:.1f} s")
-    native_fmus, native_info = _build_native(out / "fmu", designs, native, report, fmi)
-    plant_params = params or PAPER.params
+    native_fmus, native_info = _build_native(out / "fmu", designs, case, native, report, fmi)
     runs: dict[str, dict[str, np.ndarray]] = {}
     summary: dict[str, Any] = {"variant": variant, "g": plant_params.g, "stop_time": stop_time, "step": step,
                                "algorithm": algorithm, "x0": list(PAPER.x0), "designs": {}}
     for k, (name, design) in enumerate(designs.items(), start=1):
         report(f"run: co-simulating {name} ({k}/{len(designs)}, {count_steps(0.0, stop_time, step):,} steps) ...")
-        system = closed_loop_system(fmus["plant"], fmus[name], x0_parameters(PAPER.x0))
+        system = closed_loop_system(fmus["plant"], fmus[name])  # x0: the plant FMU's start values
         try:
             result = simulate(system, stop_time=stop_time, step=step, algorithm=algorithm,
                               log_inputs=(f"{PLANT}.u",), csv=out / f"{name}.csv", progress=progress,
@@ -301,10 +302,11 @@ def _run_into(out: Path, variant: str, stop_time: float, step: float, algorithm:
     return summary
 
 
-def _build_native(dest: Path, designs: Mapping[str, Design], wanted: bool, report: Callable[[str], None],
-                  fmi: int = 2) -> tuple[dict[str, Path] | None, dict[str, Any]]:
-    """The native FMUs of ``designs`` in ``dest/native/`` and the summary's ``native`` entry; (None, skipped
-    with the reason) when not wanted or they cannot be built here."""
+def _build_native(dest: Path, designs: Mapping[str, Design], case: Mapping[str, Any], wanted: bool,
+                  report: Callable[[str], None], fmi: int = 2) -> tuple[dict[str, Path] | None, dict[str, Any]]:
+    """The native FMUs of ``designs`` in ``dest/native/`` (the plant's ``case``: build_all's params, x0, whose)
+    and the summary's ``native`` entry; (None, skipped with the reason) when not wanted or they cannot be built
+    here."""
     why = "not asked for (native=False)" if not wanted else native_unavailable()
     if why is None:
         t0 = time.perf_counter()
@@ -314,7 +316,7 @@ def _build_native(dest: Path, designs: Mapping[str, Design], wanted: bool, repor
             found, missing = plan_platforms()  # every platform whose compiler is found here
             report(f"run: building the {len(designs) + 1} native FMUs; {platforms_line(found, missing)} ...")
             fmus = {key.removeprefix(f"{FMI3_SUBDIR}/"): path
-                    for key, path in build_all(dest, designs, backend="native", fmi=fmi).items()}
+                    for key, path in build_all(dest, designs, backend="native", fmi=fmi, **case).items()}
         except FmuBuildError as exc:  # NativeBuildError included: the compiler or cmake failed
             why = str(exc).strip().splitlines()[0]
         else:
@@ -336,7 +338,7 @@ def _cosim_native(fmus: Mapping[str, Path] | None, name: str, reference_log: np.
     if fmus is None:
         return None
     report(f"run: co-simulating {name} on the native FMUs ...")
-    system = closed_loop_system(fmus["plant"], fmus[name], x0_parameters(PAPER.x0))
+    system = closed_loop_system(fmus["plant"], fmus[name])
     try:
         result = assess(simulate(system, stop_time=stop_time, step=step, algorithm=algorithm,
                                  log_inputs=(f"{PLANT}.u",), progress=progress,

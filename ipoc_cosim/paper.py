@@ -19,12 +19,20 @@ if TYPE_CHECKING:
     from .design import Design
 
 __all__ = ["ALPHA", "CERTIFIED_TOL", "LAM", "PAPER", "REPORTED", "certified_designs", "paper_designs", "paper_model",
-           "run_designs"]
+           "run_designs", "whose"]
 
 #: Section IV: cart m0 = 1.5 kg, pendulum m1 = 0.3 kg, l = 0.3 m, the modelling box |phi| <= pi/3 rad,
 #: |dphi| <= 6 rad/s and x0 = (0, 0, pi/6, 0), with g = 9.81 m/s^2 instead of the printed 0.3 (docs/design.md).
 PAPER = Preset(params=Params(m0=1.5, m1=0.3, l=0.3, g=G_EARTH), box=Box(phi_max=math.pi / 3, dphi_max=6.0),
                x0=(0.0, 0.0, math.pi / 6, 0.0))
+
+
+
+def whose(params: Params) -> str:
+    """How the FMUs' documentation names a plant built with ``params`` (``build_all(whose=...)``): "paper's" for
+    the paper's own (``PAPER.params``), else "" (a plant of its own)."""
+    return "paper's" if params == PAPER.params else ""
+
 
 #: Theorem 2 settings of section IV: decay rate alpha (1/s) and output bound lambda on y = [x_d; phi].
 ALPHA = 0.9

@@ -12,19 +12,21 @@ from fmpy import extract
 
 from fmu_helpers import Fmu
 from ipoc_cosim.fmu.build import build_all
+from ipoc_cosim.paper import PAPER
 
 
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory, designs) -> dict[str, Path]:
     """Plant + the three paper controllers, built once into a session temp dir: key -> .fmu path."""
-    return build_all(tmp_path_factory.mktemp("fmus"), designs)
+    return build_all(tmp_path_factory.mktemp("fmus"), designs, x0=PAPER.x0)
 
 
 @pytest.fixture(scope="session")
 def native_fmus(tmp_path_factory, designs) -> dict[str, Path]:
     """The same four FMUs with the native C backend (every platform buildable here), built once per session:
     key -> .fmu path (in ``native/``)."""
-    return build_all(tmp_path_factory.mktemp("native"), designs, backend="native", crosscheck=False)
+    return build_all(tmp_path_factory.mktemp("native"), designs, backend="native", crosscheck=False, x0=PAPER.x0,
+                     whose="paper's")
 
 
 @pytest.fixture(scope="session")

@@ -16,6 +16,8 @@ from fmpy.util import read_csv as fmpy_read_csv
 from fmpy.util import read_ref_opt_file
 
 from ipoc_cosim.fmu.crosscheck import DEFAULT_STEP, DEFAULT_STOP, files_of, force_profile, plant_case, read_crosscheck
+from ipoc_cosim.paper import PAPER
+from ipoc_cosim.params import Params
 from ipoc_cosim.pdc import pdc
 
 pytestmark = pytest.mark.slow  # builds the paper FMUs
@@ -98,11 +100,13 @@ def test_references_come_from_the_design_core(reruns, designs):
 
 
 def test_plant_case_follows_its_arguments():
-    case = plant_case(x0=(0.0, 0.0, 0.1, 0.0), stop_time=0.5, step=1e-2)
+    case = plant_case(PAPER.params, (0.0, 0.0, 0.1, 0.0), stop_time=0.5, step=1e-2)
     assert len(case.reference) == 51 and case.reference["phi"][0] == 0.1
     assert case.options_text().splitlines() == ["StartTime, 0.0", "StopTime, 0.5", "StepSize, 0.01", "RelTol, 1e-06"]
+    heavier = plant_case(Params(m0=3.0, m1=0.3, l=0.3, g=9.81), (0.0, 0.0, 0.1, 0.0), stop_time=0.5, step=1e-2)
+    assert heavier.reference["x_d"][-1] != case.reference["x_d"][-1]  # the parameters are the ones given
     with pytest.raises(ValueError, match="does not divide"):
-        plant_case(stop_time=0.5, step=0.3)
+        plant_case(PAPER.params, PAPER.x0, stop_time=0.5, step=0.3)
 
 
 def test_fmpy_scripts_run_the_fmus_one_after_another(built_fmus):

@@ -38,6 +38,7 @@ from ipoc_cosim.closed_loop import closed_loop_system
 from ipoc_cosim.cosim import simulate
 from ipoc_cosim.fmu.build import build_all
 from ipoc_cosim.fmu.interface import STATE_NAMES
+from ipoc_cosim.paper import PAPER
 
 pytestmark = pytest.mark.slow        # builds and rebuilds FMUs; each tool run itself takes well under a second
 pytest_plugins = ("fmu_fixtures",)   # native_fmus: the paper designs' native FMUs
@@ -88,7 +89,7 @@ def fmus(native_fmus, tmp_path_factory) -> dict[tuple[str, str], Path]:
 def fmus3(designs, tmp_path_factory) -> dict[str, Path]:
     """key -> .fmu: the native FMI 3.0 plant and Theorem 2 controller (this machine's platform)."""
     built = build_all(tmp_path_factory.mktemp("fmi3"), {"theorem2": designs["theorem2"]}, backend="native",
-                      platforms="linux64", crosscheck=False, fmi=3)
+                      platforms="linux64", crosscheck=False, fmi=3, x0=PAPER.x0)
     return {k: built[f"fmi3/{k}"] for k in KEYS}
 
 

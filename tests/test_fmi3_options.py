@@ -12,6 +12,7 @@ from ipoc_cosim.errors import InputError
 from ipoc_cosim.fmu.build import build_all, fmi_versions
 from ipoc_cosim.fmu.interface import K_NAMES, Q_NAMES, controller_interface_from_values
 from ipoc_cosim.fmu.model_description3 import array_groups, fmi3_sizes
+from ipoc_cosim.paper import PAPER
 from test_cli_errors import bad
 
 
@@ -25,7 +26,7 @@ def test_pythonfmu_is_fmi2_only(capsys, tmp_path):
     assert "pythonfmu backend writes FMI 2.0 FMUs only" in bad(capsys, "build", "--fmi", "3", "--out",
                                                                  str(tmp_path / "b"))
     with pytest.raises(InputError, match="FMI 2.0 FMUs only"):
-        build_all(tmp_path / "c", {}, fmi="both")  # refused before the designs are looked at
+        build_all(tmp_path / "c", {}, fmi="both", x0=PAPER.x0)  # refused before the designs are looked at
     assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists()
 
 

@@ -15,12 +15,14 @@ from ipoc_cosim.fmu.build import build_all
 from ipoc_cosim.fmu.errors import FmuBuildError
 from ipoc_cosim.fmu.interface import Interface
 from ipoc_cosim.fmu.pythonfmu import build_pythonfmu_fmu
+from ipoc_cosim.paper import PAPER
 
 
 def _stand_in(calls: list) -> types.ModuleType:
     module = types.ModuleType("ipoc_cosim.fmu.native")
 
-    def build_native_fmu(interface, dest_dir, *, default_experiment=(0.0, 20.0, 1e-3), platforms=None, fmi=2):
+    def build_native_fmu(interface, dest_dir, *, default_experiment=(0.0, 20.0, 1e-3), platforms=None, fmi=2,
+                         figure=None):
         assert isinstance(interface, Interface)
         assert platforms is None and fmi == 2  # build_all passes its own defaults through
         calls.append((interface.model_name, dest_dir))
@@ -33,7 +35,7 @@ def _stand_in(calls: list) -> types.ModuleType:
 def test_unavailable_native_backend_fails_before_building(tmp_path, monkeypatch, designs):
     monkeypatch.setitem(sys.modules, "ipoc_cosim.fmu.native", None)  # import fails
     with pytest.raises(FmuBuildError, match="native FMU backend is not available"):
-        build_all(tmp_path, {"lqr": designs["lqr"]}, backend="both")
+        build_all(tmp_path, {"lqr": designs["lqr"]}, backend="both", x0=PAPER.x0)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -41,7 +43,7 @@ def test_unavailable_native_backend_fails_before_building(tmp_path, monkeypatch,
 def test_both_backends_layout(tmp_path, monkeypatch, designs):
     calls: list = []
     monkeypatch.setitem(sys.modules, "ipoc_cosim.fmu.native", _stand_in(calls))
-    out = build_all(tmp_path, {"lqr": designs["lqr"]}, backend="both")
+    out = build_all(tmp_path, {"lqr": designs["lqr"]}, backend="both", x0=PAPER.x0)
     assert out == {"plant": tmp_path / "IpocPlant.fmu", "lqr": tmp_path / "PdcLqr.fmu",
                    "native/plant": tmp_path / "native" / "IpocPlant.fmu",
                    "native/lqr": tmp_path / "native" / "PdcLqr.fmu"}
@@ -51,7 +53,7 @@ def test_both_backends_layout(tmp_path, monkeypatch, designs):
         assert {"IpocPlant.fmu", "PdcLqr.fmu", "PdcLqr.json", "IpocPlant_ref.csv", "IpocPlant_in.csv",
                 "PdcLqr_ref.csv", "PdcLqr_ref.opt"} <= names
         assert Design.load(folder / "PdcLqr.json").theorem == "lqr"
-    native = build_all(tmp_path / "n", {"lqr": designs["lqr"]}, backend="native", crosscheck=False)
+    native = build_all(tmp_path / "n", {"lqr": designs["lqr"]}, backend="native", crosscheck=False, x0=PAPER.x0)
     assert native == {"plant": tmp_path / "n" / "native" / "IpocPlant.fmu",
                       "lqr": tmp_path / "n" / "native" / "PdcLqr.fmu"}
     assert native["lqr"].read_bytes() == out["lqr"].read_bytes()  # the stand-in is the pythonfmu backend
@@ -73,4 +75,4 @@ def test_native_output_is_validated(tmp_path, monkeypatch, designs):
     module.build_native_fmu = broken
     monkeypatch.setitem(sys.modules, "ipoc_cosim.fmu.native", module)
     with pytest.raises(FmuBuildError, match=r"IpocPlant \(native\): the built FMU fails validation"):
-        build_all(tmp_path, {"lqr": designs["lqr"]}, backend="native")
+        build_all(tmp_path, {"lqr": designs["lqr"]}, backend="native", x0=PAPER.x0)

@@ -26,7 +26,8 @@ from ipoc_cosim.fmu.interface import (BOUND_NAMES, K_NAMES, Q_NAMES, controller_
                                       plant_interface)
 from ipoc_cosim.fmu.model_description import model_description_xml
 from ipoc_cosim.fmu.pythonfmu import package_version
-from ipoc_cosim.fmu.validate import fmutool_check, validate_fmu
+from ipoc_cosim.fmu.fmutool import fmutool_check
+from ipoc_cosim.fmu.validate import validate_fmu
 from ipoc_cosim.paper import PAPER
 from ipoc_cosim.params import Params
 from ipoc_cosim.pdc import pdc_scalar
@@ -142,17 +143,17 @@ def test_build_restores_sys_path_and_modules(tmp_path, designs):
 
 def test_bad_build_arguments(tmp_path, designs):
     with pytest.raises(ValueError, match="h_max must be a finite number > 0 s"):
-        build_plant_fmu(tmp_path, h_max=0.0)
+        build_plant_fmu(tmp_path, h_max=0.0, params=PAPER.params, x0=PAPER.x0)
     with pytest.raises(ValueError, match="finite"):
-        build_plant_fmu(tmp_path, h_max=float("nan"))
+        build_plant_fmu(tmp_path, h_max=float("nan"), params=PAPER.params, x0=PAPER.x0)
     with pytest.raises(ValueError, match="identifier"):
         build_controller_fmu(designs["lqr"], tmp_path, model_name="Pdc-Lqr")
     with pytest.raises(ValueError, match="reserved"):
         build_controller_fmu(designs["lqr"], tmp_path, model_name="IpocPlant")
     with pytest.raises(ValueError, match="distinct names"):
-        build_all(tmp_path, {"a": designs["lqr"], "b": designs["lqr"]})
+        build_all(tmp_path, {"a": designs["lqr"], "b": designs["lqr"]}, x0=PAPER.x0)
     with pytest.raises(ValueError, match="backend must be one of"):
-        build_all(tmp_path, designs, backend="fortran")
+        build_all(tmp_path, designs, backend="fortran", x0=PAPER.x0)
     with pytest.raises(TypeError):
         build_controller_fmu({"K": 1}, tmp_path)
     assert not list(tmp_path.glob("*.fmu"))

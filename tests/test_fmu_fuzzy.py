@@ -21,7 +21,8 @@ from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_pa
 from ipoc_cosim.cosim import simulate
 from ipoc_cosim.fmu.build import NATIVE_SUBDIR, build_all, native_unavailable
 from ipoc_cosim.fmu.interface import controller_interface
-from ipoc_cosim.fmu.validate import behaviour_problems, validate_fmu
+from ipoc_cosim.fmu.behaviour import behaviour_problems
+from ipoc_cosim.fmu.validate import validate_fmu
 from ipoc_cosim.paper import PAPER
 
 pytestmark = pytest.mark.slow  # solves a design and builds FMUs
@@ -32,7 +33,8 @@ def fuzzy(tmp_path_factory, model):
     d = certified_lmi.design(model, CertifiedOptions(lyapunov="fuzzy", objective="alpha", x0=PAPER.x0), tol=1e-2)
     d = replace(d, options={**d.options, "name": "fuzzy"})
     backend = "both" if native_unavailable() is None else "pythonfmu"
-    built = build_all(tmp_path_factory.mktemp("fuzzy"), {"fuzzy": d}, backend=backend)   # with cross-check files
+    built = build_all(tmp_path_factory.mktemp("fuzzy"), {"fuzzy": d}, backend=backend, x0=PAPER.x0,
+                      whose="paper's")  # with cross-check files
     root = tmp_path_factory.mktemp("fuzzy_unzipped")
     return d, {k: (p, Path(extract(str(p), unzipdir=str(root / k.replace("/", "_"))))) for k, p in built.items()}
 
@@ -193,9 +195,9 @@ def test_the_cross_check_reference_is_the_fuzzy_law_and_fmpy_reruns_it(fuzzy):
 def test_documentation_figure_runs_the_fuzzy_law(fuzzy):
     """The response figure of a fuzzy-Lyapunov controller FMU draws the reference run of its own law
     (ipoc_cosim/fmu/response.py rebuilds G, Z_a, Z_b from the interface), bit for bit."""
-    from ipoc_cosim.fmu.response import response
+    from ipoc_cosim.fmu.response import FigureCase, response
 
     d, _ = fuzzy
-    traj = response(controller_interface(d))
+    traj = response(controller_interface(d), FigureCase(d.params, PAPER.x0))
     ref = R.sampled(d.params, d, PAPER.x0, 10.0, h=1e-3)
     assert traj is not None and np.array_equal(traj.x, ref.x) and np.array_equal(traj.u, ref.u)

@@ -28,7 +28,7 @@ def fmus(tmp_path_factory, designs, model):
     chosen = {"certified": replace(cert, options={**cert.options, "name": "certified"}),
               "theorem2": designs["theorem2"], "lqr": designs["lqr"]}
     backend = "both" if native_unavailable() is None else "pythonfmu"
-    built = build_all(tmp_path_factory.mktemp("in_region"), chosen, backend=backend, crosscheck=False)
+    built = build_all(tmp_path_factory.mktemp("in_region"), chosen, backend=backend, crosscheck=False, x0=PAPER.x0)
     root = tmp_path_factory.mktemp("in_region_unzipped")
     out = {}
     for key, path in built.items():

@@ -45,7 +45,7 @@ def native_fmus(tmp_path_factory, designs) -> dict[str, Path]:
     backend (validated there): key -> .fmu."""
     from ipoc_cosim.fmu.build import build_all
 
-    out = build_all(tmp_path_factory.mktemp("native"), designs, backend="native")
+    out = build_all(tmp_path_factory.mktemp("native"), designs, backend="native", x0=PAPER.x0)
     direct = build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3),
                               tmp_path_factory.mktemp("direct"))
     assert direct.read_bytes() == out["plant"].read_bytes()   # the builder adds nothing of its own
@@ -79,7 +79,8 @@ def _as_fmi3_build_description(xml: bytes, path: Path) -> str:
 
 @pytest.mark.slow
 def test_archive_layout_validator_and_fmutool(native_fmus, tmp_path):
-    from ipoc_cosim.fmu.validate import fmutool_check, validate_fmu as project_checks
+    from ipoc_cosim.fmu.fmutool import fmutool_check
+    from ipoc_cosim.fmu.validate import validate_fmu as project_checks
 
     for key, path in native_fmus.items():
         assert validate_fmu(str(path)) == [], key           # fmpy's validator

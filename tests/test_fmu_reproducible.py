@@ -9,13 +9,17 @@ from fmpy import read_model_description
 
 from ipoc_cosim.fmu.build import build_controller_fmu, build_plant_fmu
 from ipoc_cosim.fmu.bundling import ZIP_DATE_TIME
+from ipoc_cosim.paper import PAPER
+
+PAPER_PLANT = {"params": PAPER.params, "x0": PAPER.x0}
 
 pytestmark = pytest.mark.slow
 
 
 def test_two_builds_are_byte_identical(tmp_path, designs):
-    first = [build_plant_fmu(tmp_path / "a"), build_controller_fmu(designs["theorem2"], tmp_path / "a")]
-    second = [build_plant_fmu(tmp_path / "b" / "deeper"),
+    first = [build_plant_fmu(tmp_path / "a", params=PAPER.params, x0=PAPER.x0),
+             build_controller_fmu(designs["theorem2"], tmp_path / "a")]
+    second = [build_plant_fmu(tmp_path / "b" / "deeper", params=PAPER.params, x0=PAPER.x0),
               build_controller_fmu(designs["theorem2"], tmp_path / "b" / "deeper")]
     for p, q in zip(first, second):
         assert p.name == q.name and p.read_bytes() == q.read_bytes()
@@ -27,7 +31,7 @@ def test_two_builds_are_byte_identical(tmp_path, designs):
 
 
 def test_guid_follows_the_content(tmp_path):
-    a = read_model_description(str(build_plant_fmu(tmp_path / "a", h_max=1e-3))).guid
-    b = read_model_description(str(build_plant_fmu(tmp_path / "b", h_max=5e-4))).guid
-    c = read_model_description(str(build_plant_fmu(tmp_path / "c", h_max=1e-3))).guid
+    a = read_model_description(str(build_plant_fmu(tmp_path / "a", h_max=1e-3, **PAPER_PLANT))).guid
+    b = read_model_description(str(build_plant_fmu(tmp_path / "b", h_max=5e-4, **PAPER_PLANT))).guid
+    c = read_model_description(str(build_plant_fmu(tmp_path / "c", h_max=1e-3, **PAPER_PLANT))).guid
     assert a == c and a != b

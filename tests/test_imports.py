@@ -169,6 +169,23 @@ def test_the_master_does_not_import_the_ssp_package():
             assert not {m for m in imports_of(name) if m.startswith("ipoc_cosim.ssp")}, name
 
 
+#: The layers that must not know the paper's case: the FMU builder and the co-simulation master take the plant's
+#: parameters and x0 as arguments; the callers that mean the paper pass ``ipoc_cosim.paper.PAPER``'s.
+PAPER_FREE = ("ipoc_cosim.fmu", "ipoc_cosim.cosim")
+
+
+def paper_importers(prefixes: tuple[str, ...] = PAPER_FREE) -> list[str]:
+    """The modules under ``prefixes`` that import ipoc_cosim.paper (lazily, under TYPE_CHECKING or by string)."""
+    return sorted(name for name in MODULES if name.startswith(prefixes) and "ipoc_cosim.paper" in imports_of(name))
+
+
+def test_nothing_under_fmu_or_cosim_imports_the_paper():
+    assert paper_importers() == []
+    # the same check sees the modules that do import it, lazily too (cli.cmd_build imports it in a function)
+    assert {"ipoc_cosim.experiment", "ipoc_cosim.cli.cmd_build"} <= set(paper_importers(("ipoc_cosim.experiment",
+                                                                                         "ipoc_cosim.cli")))
+
+
 def test_every_module_imports_in_a_fresh_interpreter_in_a_random_order():
     order = list(IMPORTABLE)
     seed = random.randrange(2**32)

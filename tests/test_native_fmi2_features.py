@@ -25,6 +25,7 @@ from fmu_helpers import Fmu, expect_error
 from ipoc_cosim.fmu import native
 from ipoc_cosim.fmu.interface import controller_interface, controller_model_name, plant_interface
 from ipoc_cosim.fmu.native import build_native_fmu
+from ipoc_cosim.fmu.response import FigureCase
 from ipoc_cosim.paper import PAPER
 from ipoc_cosim.params import STATE_NAMES
 from ipoc_cosim.pdc import lyapunov_scalar, pdc_scalar
@@ -59,7 +60,8 @@ def fmus(tmp_path_factory, designs) -> dict[str, tuple[Path, Path]]:
     dest = tmp_path_factory.mktemp("state_logging")
     built = {"plant": build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3), dest,
                                        platforms="linux64"),
-             "controller": build_native_fmu(controller_interface(designs["theorem2"]), dest, platforms="linux64")}
+             "controller": build_native_fmu(controller_interface(designs["theorem2"]), dest, platforms="linux64",
+                                            figure=FigureCase(designs["theorem2"].params, PAPER.x0, "paper's"))}
     out = {}
     for key, path in built.items():
         with zipfile.ZipFile(path) as zf:

@@ -294,7 +294,8 @@ def test_fmi3_documentation_carries_the_design_and_the_response(fmus, designs):
 
 
 def test_validate_checks_fmi3_fmus(fmus, tmp_path):
-    from ipoc_cosim.fmu.validate import behaviour_problems, validate_fmu
+    from ipoc_cosim.fmu.behaviour import behaviour_problems
+    from ipoc_cosim.fmu.validate import validate_fmu
     from ipoc_cosim.fmu.validate3 import scalar_view
 
     for key in ("plant3", "controller3"):

@@ -248,7 +248,7 @@ def test_fmi_bd2cmake_rebuild_lands_in_linux64_names_libm_and_runs(fmus, linux_l
     from fmpy import simulate_fmu
     from fmpy.validation import validate_fmu
 
-    from ipoc_cosim.fmu.validate import fmutool_check
+    from ipoc_cosim.fmu.fmutool import fmutool_check
 
     rebuilt = {}
     for key, fmu in fmus.items():

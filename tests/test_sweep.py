@@ -18,6 +18,7 @@ from ipoc_cosim.sweep import (COLUMN_NAMES, NUMERIC_COLUMNS, SweepSettings, Swee
 from ipoc_cosim.cli.cmd_sweep import add_parser
 from ipoc_cosim.sweep.evaluate import Job, cache_size, cached_master, fmu_key, run_batch
 from ipoc_cosim.sweep.store import JOURNAL_FILE, SETTINGS_FILE
+from ipoc_cosim.paper import PAPER
 
 pytestmark = pytest.mark.slow  # builds the sweep FMUs, starts Dask clusters
 
@@ -28,7 +29,7 @@ STOP = 2.0
 @pytest.fixture(scope="session")
 def sweep_fmus(tmp_path_factory, designs) -> dict[str, bytes]:
     """Plant + the three paper controllers, built once: key -> FMU bytes."""
-    paths = build_all(tmp_path_factory.mktemp("sweep_fmus"), designs)
+    paths = build_all(tmp_path_factory.mktemp("sweep_fmus"), designs, x0=PAPER.x0)
     return {k: p.read_bytes() for k, p in paths.items()}
 
 

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from ipoc_cosim.fmu import build_all
-from ipoc_cosim.paper import paper_designs
+from ipoc_cosim.paper import PAPER, paper_designs
 from ipoc_cosim.sweep import NUMERIC_COLUMNS, SweepSettings, SweepSpec, read_results, run_sweep
 from ipoc_cosim.sweep.store import JOURNAL_FILE
 
@@ -100,7 +100,8 @@ def admin(cluster):
 
 @pytest.fixture(scope="module")
 def fmus_exact(tmp_path_factory, designs):
-    return {k: p.read_bytes() for k, p in build_all(tmp_path_factory.mktemp("fx"), {"theorem2": designs["theorem2"]}).items()}
+    return {k: p.read_bytes()
+            for k, p in build_all(tmp_path_factory.mktemp("fx"), {"theorem2": designs["theorem2"]}, x0=PAPER.x0).items()}
 
 
 @pytest.fixture(scope="module")
@@ -126,7 +127,7 @@ def test_two_concurrent_sweeps_keep_their_fmus(cluster, admin, designs, fmus_exa
     """Same controller name, different designs (exact vs paper model): each sweep gets its own FMUs and
     its own worker cache; neither clears the other's."""
     paper = {"theorem2": paper_designs("paper")["theorem2"]}
-    fmus_paper = {k: p.read_bytes() for k, p in build_all(tmp_path / "fp", paper).items()}
+    fmus_paper = {k: p.read_bytes() for k, p in build_all(tmp_path / "fp", paper, x0=PAPER.x0).items()}
     serial_paper = run_sweep(SweepSpec.from_text(GRID), paper, tmp_path / "sp", settings=SweepSettings(stop=STOP),
                              fmus=fmus_paper, serial=True, progress=False, figure=False).table()
     assert not np.array_equal(serial_paper["peak_u"], serial_exact["peak_u"])  # the two sweeps differ

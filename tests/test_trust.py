@@ -340,7 +340,10 @@ def native_fmus(designs, tmp_path_factory):
     why = native_unavailable()
     if why:
         pytest.skip(why)
-    built = build_all(tmp_path_factory.mktemp("native"), {"theorem2": designs["theorem2"]}, backend="native")
+    from ipoc_cosim.paper import PAPER
+
+    built = build_all(tmp_path_factory.mktemp("native"), {"theorem2": designs["theorem2"]}, backend="native",
+                      x0=PAPER.x0)
     for p in Path(built["theorem2"]).parent.glob("*.json"):
         p.unlink()  # no design file beside them: validate must tell from the FMU alone
     return built
@@ -374,7 +377,7 @@ def test_behaviour_check_compares_the_binary_with_the_declaration(backend, key, 
     """Both backends: a declared start value edited in memory (the archive untouched, so no GUID helps)."""
     from fmpy import read_model_description
 
-    from ipoc_cosim.fmu.validate import behaviour_problems
+    from ipoc_cosim.fmu.behaviour import behaviour_problems
 
     path = fmus[key] if backend == "pythonfmu" else native_fmus[key]
     md = read_model_description(str(path), validate=False)
@@ -490,7 +493,7 @@ def test_api_calls_with_wrong_arguments_are_input_errors(designs, tmp_path):
     from ipoc_cosim.reference import sampled
 
     with pytest.raises(InputError, match="designs must be a mapping name -> Design"):
-        build_all(tmp_path / "b", [designs["lqr"]])
+        build_all(tmp_path / "b", [designs["lqr"]], x0=PAPER.x0)
     for f in (theorem1, theorem2):
         with pytest.raises(InputError, match="model must be a TSModel"):
             f(None)
@@ -548,29 +551,29 @@ def test_export_ssp_refuses_a_value_the_fmu_rejects(fmus, tmp_path, capsys):
 
 def test_the_behaviour_probe_states_cover_every_rule(designs):
     """The states validate probes at give every one of the 16 rules a weight (so any K row that differs shows)."""
-    from ipoc_cosim.fmu.validate import _PROBE_STATES
+    from ipoc_cosim.fmu.behaviour import PROBE_STATES
     from ipoc_cosim.pdc import pdc_scalar
 
     d = designs["theorem2"]
     phi_max, dphi_max = 1.0472, 6.0
     weights = np.array([pdc_scalar(d.K.tolist(), d.bounds.tolist(), d.params.m0, d.params.m1,
-                                   a, b, c * phi_max, e * dphi_max)[1] for a, b, c, e in _PROBE_STATES])
+                                   a, b, c * phi_max, e * dphi_max)[1] for a, b, c, e in PROBE_STATES])
     assert np.all(weights.max(axis=0) > 1e-3)
 
 
 def test_security_doc_quotes_the_code():
     """docs/security.md's numbers are the code's constants."""
     from ipoc_cosim.cosim.master import MAX_STEPS
-    from ipoc_cosim.fmu import validate
+    from ipoc_cosim.fmu import behaviour
     from ipoc_cosim.ts_model import MAX_ENTRY
 
     text = (Path(__file__).parents[1] / "docs" / "security.md").read_text(encoding="utf-8")
     assert f"at most {archives.DEFAULT_MAX_BYTES // 1024**2} MiB" in text
     assert f"at most {archives.DEFAULT_MAX_ENTRIES:,} entries" in text
     assert archives.MAX_BYTES_ENV in text and archives.MAX_ENTRIES_ENV in text
-    assert f"u at {len(validate._PROBE_STATES)} states" in text
-    assert validate._PROBE_RTOL == 1e-9 and "within a relative 1e-9" in text
+    assert f"u at {len(behaviour.PROBE_STATES)} states" in text
+    assert behaviour.PROBE_RTOL == 1e-9 and "within a relative 1e-9" in text
     assert MAX_STEPS == 10**15 and "more than 10¹⁵ steps" in text
     assert MAX_ENTRY == 1e60 and "beyond\n  10⁶⁰" in text
-    h, force = validate._PLANT_PROBE
+    h, force = behaviour.PLANT_PROBE
     assert f"one {h * 1e3:g} ms step with u = {force:g} N" in text

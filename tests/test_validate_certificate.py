@@ -14,6 +14,7 @@ import pytest
 from ipoc_cosim.cli import main
 from ipoc_cosim.fmu.build import build_all, build_controller_fmu
 from ipoc_cosim.fmu.validate import validate_fmu
+from ipoc_cosim.paper import PAPER
 
 pytestmark = pytest.mark.slow  # builds FMUs
 pytest_plugins = ("fmu_fixtures",)  # built_fmus (the pythonfmu FMUs)
@@ -24,7 +25,7 @@ BACKENDS = ["pythonfmu", pytest.param("native", marks=pytest.mark.skipif(not HAV
 
 @pytest.fixture(scope="module")
 def native_built(tmp_path_factory, designs):
-    return build_all(tmp_path_factory.mktemp("native"), designs, backend="native", crosscheck=False)
+    return build_all(tmp_path_factory.mktemp("native"), designs, backend="native", crosscheck=False, x0=PAPER.x0)
 
 
 @pytest.fixture
@@ -128,7 +129,8 @@ def test_another_designs_json_beside_the_fmu_is_refused(fmus, tmp_path):
 def test_a_build_is_not_judged_by_a_stale_json(designs, tmp_path):
     """The builder validates against the interface of the design it builds; a stale JSON in the folder (here
     theorem1's under theorem2's FMU name) does not fail the build."""
-    shutil.copy2(Path(build_all(tmp_path / "t1", {"theorem1": designs["theorem1"]}, crosscheck=False)["theorem1"])
+    shutil.copy2(Path(build_all(tmp_path / "t1", {"theorem1": designs["theorem1"]}, crosscheck=False,
+                                x0=PAPER.x0)["theorem1"])
                  .with_suffix(".json"), tmp_path / "PdcTheorem2.json")
     path = build_controller_fmu(designs["theorem2"], tmp_path)
     assert path.name == "PdcTheorem2.fmu"

@@ -78,7 +78,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     FMU's platforms), and on stderr one line naming the platforms left out (no cross compiler) with their
     Debian packages."""
     from ..fmu.build import FMI3_SUBDIR, NATIVE_SUBDIR, build_all
-    from ..paper import paper_designs
+    from ..paper import PAPER, paper_designs, whose
 
     check_output_dir(args.out, "--out")
     if args.platforms is not None and args.backend == "pythonfmu":
@@ -106,7 +106,9 @@ def cmd_build(args: argparse.Namespace) -> int:
         _spare_designs(args.out, designs, args.design)
     else:
         designs = paper_designs(args.model or "exact", params=params(args))
-    built = build_all(args.out, designs, backend=args.backend, platforms=args.platforms, fmi=args.fmi)
+    plant = next(iter(designs.values())).params  # the plant FMU: the first design's plant, the paper's x0
+    built = build_all(args.out, designs, params=plant, x0=PAPER.x0, whose=whose(plant), backend=args.backend,
+                      platforms=args.platforms, fmi=args.fmi)
     width = max(10, *map(len, built))
     for name, path in built.items():
         line = f"{name:{width}s} {path}"

@@ -23,7 +23,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 def cmd_validate(args: argparse.Namespace) -> int:
     """Print each FMU's report on stdout and each problem also as a line on stderr; exit code 1 when any FMU
     has one."""
-    from ..fmu.validate import fmutool_check, validate_fmu
+    from ..fmu.fmutool import fmutool_check
+    from ..fmu.validate import validate_fmu
 
     bad = 0
     for f in args.fmus:

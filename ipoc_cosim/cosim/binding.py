@@ -19,7 +19,8 @@ import shutil
 import tempfile
 import zipfile
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from ctypes import byref, c_char, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,8 +42,8 @@ from fmpy.model_description import (
 )
 
 from ..archives import ArchiveError, check_archive
+from .._compat import pythonfmu as pythonfmu_shim
 from ..errors import RunError
-from . import pythonfmu_exit
 from .errors import SystemSpecError
 
 LOG_KEEP = 50
@@ -217,12 +218,47 @@ class FmuArchive:
         shutil.rmtree(self.unzipdir, ignore_errors=True)
 
 
+def platform_binary(model_identifier: str, fmi_version: str = "2.0") -> str:
+    """The archive path of an FMU's shared library for the platform this runs on, e.g.
+    ``binaries/linux64/IpocPlant.so`` (FMI 3.0: ``binaries/x86_64-linux/IpocPlant.so``)."""
+    folder = fmpy.platform_tuple if str(fmi_version).startswith("3") else fmpy.platform
+    return f"binaries/{folder}/{model_identifier}{fmpy.sharedLibraryExtension}"
+
+
+def read_fmu(source: Path | bytes, label: str) -> ModelDescription:
+    """The checks of :func:`open_fmu` without the extraction (for an importer that extracts the FMU itself):
+    the FMU's model description. Raises SystemSpecError as :func:`open_fmu` does."""
+    with _checked_archive(source, label) as (_, md, _where):
+        return md
+
+
 def open_fmu(source: Path | bytes, label: str) -> FmuArchive:
     """Validate and extract an FMI 2.0 or 3.0 co-simulation FMU (path or bytes).
 
     Raises SystemSpecError (an InputError) for a missing file, a non-FMU, a wrong FMI
     version, no CoSimulation interface, or no binary for this platform.
     """
+    with _checked_archive(source, label) as (archive, md, where):
+        unzipdir = Path(tempfile.mkdtemp(prefix="ipoc_cosim_fmu_"))
+        try:
+            archive.extractall(unzipdir)
+        except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
+            shutil.rmtree(unzipdir, ignore_errors=True)
+            raise SystemSpecError(f"{where} is a damaged FMU (the zip archive is corrupt: {exc}); rebuild or "
+                               f"copy it again") from None
+        except (IsADirectoryError, NotADirectoryError, FileExistsError) as exc:  # a name both file and folder
+            shutil.rmtree(unzipdir, ignore_errors=True)
+            raise SystemSpecError(f"{where} is a damaged FMU: entry {Path(exc.filename or '').name!r} is both a "
+                                  f"file and a folder in the archive") from None
+        except BaseException:
+            shutil.rmtree(unzipdir, ignore_errors=True)
+            raise
+    return FmuArchive(label, unzipdir, md, ModelInterface.from_model_description(md))
+
+
+@contextmanager
+def _checked_archive(source: Path | bytes, label: str) -> Iterator[tuple[zipfile.ZipFile, ModelDescription, str]]:
+    """The FMU's open archive (limits checked), its model description (checked) and how messages name it."""
     if isinstance(source, bytes):
         opener: Any = io.BytesIO(source)
         where = f"{label} (FMU given as {len(source)} bytes)"
@@ -246,21 +282,7 @@ def open_fmu(source: Path | bytes, label: str) -> FmuArchive:
             raise SystemSpecError(f"{where} is not an FMU: no modelDescription.xml in the archive")
         md = _read_description(opener, where)
         _check_description(md, names, where)
-        unzipdir = Path(tempfile.mkdtemp(prefix="ipoc_cosim_fmu_"))
-        try:
-            archive.extractall(unzipdir)
-        except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
-            shutil.rmtree(unzipdir, ignore_errors=True)
-            raise SystemSpecError(f"{where} is a damaged FMU (the zip archive is corrupt: {exc}); rebuild or "
-                               f"copy it again") from None
-        except (IsADirectoryError, NotADirectoryError, FileExistsError) as exc:  # a name both file and folder
-            shutil.rmtree(unzipdir, ignore_errors=True)
-            raise SystemSpecError(f"{where} is a damaged FMU: entry {Path(exc.filename or '').name!r} is both a "
-                                  f"file and a folder in the archive") from None
-        except BaseException:
-            shutil.rmtree(unzipdir, ignore_errors=True)
-            raise
-    return FmuArchive(label, unzipdir, md, ModelInterface.from_model_description(md))
+        yield archive, md, where
 
 
 def _read_description(source: Path | io.BytesIO, where: str) -> ModelDescription:
@@ -280,8 +302,8 @@ def _check_description(md: ModelDescription, names: set[str], where: str) -> Non
         raise SystemSpecError(f"{where}: FMI version {md.fmiVersion} is not supported; only FMI 2.0 and 3.0")
     if md.coSimulation is None:
         raise SystemSpecError(f"{where}: the FMU has no CoSimulation interface (Model Exchange only)")
-    folder = fmpy.platform if md.fmiVersion == "2.0" else fmpy.platform_tuple
-    binary = f"binaries/{folder}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
+    binary = platform_binary(md.coSimulation.modelIdentifier, md.fmiVersion)
+    folder = binary.split("/")[1]
     if binary not in names:
         platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
         raise SystemSpecError(
@@ -487,15 +509,41 @@ class Slave:
             buffer = (c_char_p * 1)(str(value).encode("utf-8"))
         self.check(_SETTERS[var.kind], self.set[var.kind](self.component, vr, c_size_t(1), buffer))
 
+    # -- single values, checked (the validator's probes; not for the hot loop) --------------------------
+
+    def get_reals(self, vrs: Sequence[int]) -> list[float]:
+        """fmi2GetReal (FMI 3.0: fmi3GetFloat64 of scalars) of the value references ``vrs``."""
+        n = len(vrs)
+        values = (c_double * n)()
+        self.check(_GETTERS["R"], self.get["R"](self.component, (c_uint * n)(*vrs), c_size_t(n), values))
+        return list(values)
+
+    def set_reals(self, vrs: Sequence[int], values: Sequence[float]) -> None:
+        """fmi2SetReal (FMI 3.0: fmi3SetFloat64 of scalars) of the value references ``vrs``."""
+        n = len(vrs)
+        self.check(_SETTERS["R"], self.set["R"](self.component, (c_uint * n)(*vrs), c_size_t(n),
+                                                (c_double * n)(*values)))
+
+    def get_float64_array(self, vr: int, size: int) -> list[float]:
+        """FMI 3.0: the ``size`` values of the Float64 array variable with value reference ``vr``."""
+        values = (c_double * size)()
+        status = self._dll.dll.fmi3GetFloat64(self.component, (c_uint * 1)(vr), c_size_t(1), values, c_size_t(size))
+        self.check("fmi3GetFloat64", status)
+        return list(values)
+
+    def step(self, t: float, h: float) -> None:
+        """fmi2DoStep from ``t`` over ``h`` (s), checked."""
+        self.check("fmi2DoStep", self.do_step(self.component, c_double(t), c_double(h), c_int(1)))
+
     def close(self) -> None:
         """fmi2FreeInstance (not after fmi2Fatal), unload the library, forget the log entry.
 
-        A pythonfmu binary's interpreter state is released first (:mod:`.pythonfmu_exit`): dlclose never
+        A pythonfmu binary's interpreter state is released first (:mod:`ipoc_cosim._compat.pythonfmu`): dlclose never
         unloads it, and left to the exit-time destructors it is freed twice.
         """
         try:
             if self.fmu is not None:
-                pythonfmu_exit.release(self.fmu.dll)
+                pythonfmu_shim.release(self.fmu.dll)
                 if self.state == "fatal":
                     self._abandon()
                 else:

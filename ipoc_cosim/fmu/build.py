@@ -9,21 +9,24 @@ Layout of ``dest_dir`` (``build_all``)::
     native/IpocPlant.fmu native/Pdc... .fmu    native FMUs (backend "native" or "both"), same names, and their
                                                design JSON and cross-check artefacts
 
-The native backend is :func:`ipoc_cosim.fmu.native.build_native_fmu`, imported only when asked for.
+The plant's parameters and x0 are arguments (the paper's case is the callers', :mod:`ipoc_cosim.paper`). The
+native backend is :func:`ipoc_cosim.fmu.native.build_native_fmu`, imported only when asked for.
 """
 from __future__ import annotations
 
 import logging
 import os
 from pathlib import Path
-from typing import Iterable, Literal, Mapping, Sequence
+from typing import TYPE_CHECKING, Iterable, Literal, Mapping, Sequence
 
 from ..design import Design
 from ..errors import InputError
-from ..paper import PAPER
 from ..params import Params
 from .errors import FmuBuildError
 from .interface import Interface, check_model_name, controller_interface, controller_model_name, plant_interface
+
+if TYPE_CHECKING:
+    from .response import FigureCase
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "NATIVE_SUBDIR", "Backend", "build_fmu", "build_plant_fmu",
            "build_controller_fmu", "build_all", "native_unavailable", "fmi_versions", "FMI_CHOICES", "FMI3_SUBDIR"]
@@ -85,9 +88,11 @@ def native_unavailable() -> str | None:
 
 
 def build_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *, backend: str = "pythonfmu",
-              validate: bool = True, platforms: "str | Sequence[str] | None" = None, fmi: int = 2) -> Path:
+              validate: bool = True, platforms: "str | Sequence[str] | None" = None, fmi: int = 2,
+              figure: "FigureCase | None" = None) -> Path:
     """Build ``interface``'s FMU with one backend ("pythonfmu" or "native") into ``dest_dir/<model_name>.fmu``
-    (``fmi`` 3: an FMI 3.0 FMU, native backend only).
+    (``fmi`` 3: an FMI 3.0 FMU, native backend only). ``figure``: the closed loop a native controller FMU's
+    documentation draws (:class:`.response.FigureCase`; None: no figure; the pythonfmu FMUs carry none).
 
     ``platforms``: the native backend's binaries (:func:`.native.plan_platforms`; None: every platform that can
     be built here). ``validate`` runs :func:`.validate.validate_fmu` against the interface and raises
@@ -104,7 +109,7 @@ def build_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *, backe
         if fmi != 2:
             raise InputError("the pythonfmu backend writes FMI 2.0 FMUs only: FMI 3.0 needs --backend native")
         return build_pythonfmu_fmu(interface, dest_dir, check=validate_fmu if validate else None)
-    path = Path(_native_builder()(interface, dest_dir, platforms=platforms, fmi=fmi))
+    path = Path(_native_builder()(interface, dest_dir, platforms=platforms, fmi=fmi, figure=figure))
     if validate:
         problems = validate_fmu(path, interface)
         if platforms is not None:  # this machine's binary left out on purpose (--platforms win64): not a problem
@@ -119,27 +124,29 @@ def build_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *, backe
     return path
 
 
-def build_plant_fmu(dest_dir: "str | os.PathLike[str]", *, h_max: float = 1e-3, params: Params | None = None,
-                    x0: Iterable[float] | None = None, validate: bool = True, backend: str = "pythonfmu") -> Path:
+def build_plant_fmu(dest_dir: "str | os.PathLike[str]", *, params: Params, x0: Iterable[float],
+                    h_max: float = 1e-3, validate: bool = True, backend: str = "pythonfmu") -> Path:
     """Build ``dest_dir/IpocPlant.fmu``.
 
-    h_max: default of the sub-step bound (s, > 0); params: start values of m0, m1, l, g (default: the paper
-    preset, g = 9.81 m/s^2); x0: start values of x_d0, dx_d0, phi0, dphi0 (default: the paper's
-    (0, 0, pi/6, 0)). ``validate`` raises :class:`FmuBuildError` on a problem.
+    params: start values of m0, m1, l, g; x0: start values of x_d0, dx_d0, phi0, dphi0 (the paper's case:
+    ``PAPER.params``, ``PAPER.x0`` of :mod:`ipoc_cosim.paper`); h_max: default of the sub-step bound (s, > 0).
+    ``validate`` raises :class:`FmuBuildError` on a problem.
     """
-    params = params if params is not None else PAPER.params
-    iface = plant_interface(params, tuple(PAPER.x0 if x0 is None else x0), h_max)
+    iface = plant_interface(params, tuple(x0), h_max)
     return build_fmu(iface, dest_dir, backend=backend, validate=validate)
 
 
 def build_controller_fmu(design: Design, dest_dir: "str | os.PathLike[str]", *, model_name: str | None = None,
-                         validate: bool = True, backend: str = "pythonfmu") -> Path:
+                         validate: bool = True, backend: str = "pythonfmu", figure: "FigureCase | None" = None
+                         ) -> Path:
     """Build ``dest_dir/<model_name>.fmu``, the PDC controller of ``design`` with its gains baked in.
 
     model_name defaults to :func:`.interface.controller_model_name` (theorem1 -> PdcTheorem1, theorem2 ->
-    PdcTheorem2, lqr -> PdcLqr). ``validate`` raises :class:`FmuBuildError` on a problem.
+    PdcTheorem2, lqr -> PdcLqr). ``validate`` raises :class:`FmuBuildError` on a problem. ``figure``: as for
+    :func:`build_fmu`.
     """
-    return build_fmu(controller_interface(design, model_name), dest_dir, backend=backend, validate=validate)
+    return build_fmu(controller_interface(design, model_name), dest_dir, backend=backend, validate=validate,
+                     figure=figure)
 
 
 def _model_names(designs: Mapping[str, Design]) -> dict[str, str]:
@@ -161,17 +168,19 @@ def _model_names(designs: Mapping[str, Design]) -> dict[str, str]:
     return names
 
 
-def build_all(dest_dir: "str | os.PathLike[str]", designs: Mapping[str, Design], *, h_max: float = 1e-3,
-              params: Params | None = None, validate: bool = True, crosscheck: bool = True,
+def build_all(dest_dir: "str | os.PathLike[str]", designs: Mapping[str, Design], *, x0: Iterable[float],
+              params: Params | None = None, h_max: float = 1e-3, validate: bool = True, crosscheck: bool = True,
               backend: str = "pythonfmu", platforms: "str | Sequence[str] | None" = None,
-              fmi: "str | int" = 2) -> dict[str, Path]:
+              fmi: "str | int" = 2, whose: str = "") -> dict[str, Path]:
     """Build the plant FMU and one controller FMU per design; write each design's JSON beside its controller.
 
     Returns {"plant": .../IpocPlant.fmu, <key>: .../<ModelName>.fmu for each key of ``designs``}; with
     backend "native" the FMUs are in ``dest_dir/native/``; with "both" the pythonfmu ones as above plus the
     native ones under the keys ``"native/plant"``, ``"native/<key>"``. Model names come from
-    :func:`.interface.controller_model_name` and must be distinct. The plant's start values default to the first
-    design's plant parameters (else the paper preset). ``crosscheck`` also writes each FMU's cross-check
+    :func:`.interface.controller_model_name` and must be distinct. The plant's start values: ``params`` (default:
+    the first design's plant parameters) and ``x0`` (x_d0, dx_d0, phi0, dphi0); a native controller's
+    documentation figure runs its law on that plant from that x0, the page naming the case ``whose`` ("paper's":
+    "the paper's plant"; see :class:`.response.FigureCase`). ``crosscheck`` also writes each FMU's cross-check
     artefacts beside it (``<Model>_ref.opt``, ``<Model>_ref.csv``, ``<Model>_in.csv``; see :mod:`.crosscheck`).
     ``platforms``: the native FMUs' binaries (:func:`.native.plan_platforms`; None: every platform that can be
     built here). ``fmi`` ('2', '3', 'both'): the native FMUs' FMI versions; the FMI 3.0 ones are in
@@ -185,12 +194,16 @@ def build_all(dest_dir: "str | os.PathLike[str]", designs: Mapping[str, Design],
     names = _model_names(designs)
     if params is None:
         params = next(iter(designs.values())).params
-    plant = plant_interface(params, PAPER.x0, h_max)
+    x0 = tuple(float(v) for v in x0)
+    plant = plant_interface(params, x0, h_max)
     controllers = {key: controller_interface(design, names[key]) for key, design in designs.items()}
     backends = ("pythonfmu", "native") if backend == "both" else (backend,)
     if "native" in backends:
         _native_builder()  # an unavailable backend (module, C compiler, cmake) fails before anything is built
         _check_toolchain()
+    from .response import FigureCase
+
+    figure = FigureCase(params, x0, whose)
 
     out: dict[str, Path] = {}
     for b, version in [(b, v) for b in backends for v in (versions if b == "native" else (2,))]:
@@ -198,12 +211,13 @@ def build_all(dest_dir: "str | os.PathLike[str]", designs: Mapping[str, Design],
         opts = {"platforms": platforms, "fmi": version} if b == "native" else {}
         built = {"plant": build_fmu(plant, dest, backend=b, validate=validate, **opts)}
         for key, design in designs.items():
-            built[key] = build_fmu(controllers[key], dest, backend=b, validate=validate, **opts)
+            built[key] = build_fmu(controllers[key], dest, backend=b, validate=validate,
+                                   figure=figure if b == "native" else None, **opts)
             design.save(dest / f"{names[key]}.json")
         if crosscheck and version == 2:  # the cross-check files are FMI 2.0 tools' (docs/fmus-in-other-tools.md)
             from .crosscheck import write_crosscheck
 
-            write_crosscheck(built, designs, params=params, h_max=h_max)
+            write_crosscheck(built, designs, params=params, x0=x0, h_max=h_max)
         prefix = f"{NATIVE_SUBDIR}/" if backend == "both" and b == "native" else ""
         prefix += f"{FMI3_SUBDIR}/" if version == 3 else ""
         out.update({prefix + k: p for k, p in built.items()})

@@ -12,9 +12,9 @@ Booleans as 0/1. The references are computed by the design core (:mod:`ipoc_cosi
 
 Experiments (0–5 s at the FMUs' default step of 1 ms; the files stay below the cross-check's 1 MB limit):
 
-* **IpocPlant**: the force profile :func:`force_profile` as ``u``, the FMU's start values (paper preset,
-  x0 = (0, 0, pi/6, 0)); ``x`` at t_k from RK4 sub-steps (as the FMU does) with u held at u(t_{k-1}).
-* **Pdc...** (a controller): the inputs are the design's own closed loop from its x0 (else the paper's)
+* **IpocPlant**: the force profile :func:`force_profile` as ``u``, the FMU's start values (its parameters and
+  x0, as built); ``x`` at t_k from RK4 sub-steps (as the FMU does) with u held at u(t_{k-1}).
+* **Pdc...** (a controller): the inputs are the design's own closed loop from its x0 (else the plant FMU's)
   (sampled-data reference, Gauss–Seidel, 1 ms); the reference holds u = PDC law, V = x^T Q x, in_box and in_region.
 
 Sampling convention (that of fmpy's ``simulate_fmu`` and of the cross-check tools built on it): inputs are
@@ -36,7 +36,6 @@ import numpy as np
 from ..cosim.recorder import read_csv, write_csv
 from ..design import Design
 from ..errors import InputError
-from ..paper import PAPER
 from ..params import Params
 from .interface import controller_model_name
 
@@ -111,17 +110,17 @@ def force_profile(t: np.ndarray) -> np.ndarray:
     return 4.0 * np.sin(2.0 * math.pi * 0.5 * t) + 1.5 * np.sin(2.0 * math.pi * 1.7 * t + 0.3)
 
 
-def plant_case(params: Params | None = None, x0: Iterable[float] | None = None, h_max: float = 1e-3, *,
+def plant_case(params: Params, x0: Iterable[float], h_max: float = 1e-3, *,
                model_name: str = "IpocPlant", start_time: float = 0.0, stop_time: float = DEFAULT_STOP,
                step: float = DEFAULT_STEP) -> CrossCheck:
     """The plant FMU's experiment: u = :func:`force_profile`; states by RK4 with the FMU's sub-stepping.
 
-    params, x0 and h_max [s] must be the FMU's start values (defaults: the paper preset, its x0, 1 ms).
+    params, x0 and h_max [s] must be the FMU's start values.
     """
     from ..plant import rk4_step_scalar, substeps
 
-    p = params or PAPER.params
-    state = tuple(float(v) for v in (PAPER.x0 if x0 is None else x0))
+    p = params
+    state = tuple(float(v) for v in x0)
     if len(state) != 4:
         raise InputError(f"x0 needs 4 entries, got {len(state)}")
     t = _grid(start_time, stop_time, step)
@@ -137,15 +136,16 @@ def plant_case(params: Params | None = None, x0: Iterable[float] | None = None, 
                       _table(t, {n: x[:, i] for i, n in enumerate(names)}))
 
 
-def controller_case(design: Design, model_name: str | None = None, *, start_time: float = 0.0,
+def controller_case(design: Design, model_name: str | None = None, *, x0: Iterable[float], start_time: float = 0.0,
                     stop_time: float = DEFAULT_STOP, step: float = DEFAULT_STEP) -> CrossCheck:
-    """A controller FMU's experiment: its design's closed loop from design.x0 (else the paper's x0) as inputs;
-    reference u, V, in_box, in_region (of the PDC law and x^T Q x, or of the fuzzy law and x^T Z(phi)^-1 x)."""
+    """A controller FMU's experiment: its design's closed loop from design.x0 (else from ``x0``, the plant FMU's)
+    as inputs; reference u, V, in_box, in_region (of the PDC law and x^T Q x, or of the fuzzy law and
+    x^T Z(phi)^-1 x)."""
     from ..pdc import lyapunov_scalar, pdc_scalar
     from ..reference import sampled
 
     t = _grid(start_time, stop_time, step)
-    x0 = design.x0 if len(design.x0) == 4 else PAPER.x0
+    x0 = design.x0 if len(design.x0) == 4 else tuple(float(v) for v in x0)
     traj = sampled(design.params, design, x0, stop_time - start_time, step, semantics="gauss-seidel")
     x = traj.x
     if not np.all(np.isfinite(x)):
@@ -174,18 +174,19 @@ def controller_case(design: Design, model_name: str | None = None, *, start_time
                       _table(t, {"u": u, "V": v, "in_box": box.astype(float), "in_region": in_region.astype(float)}))
 
 
-def write_crosscheck(fmus: Mapping[str, "str | os.PathLike[str]"], designs: Mapping[str, Design],
-                     params: Params | None = None, h_max: float = 1e-3,
-                     x0: Iterable[float] | None = None) -> dict[str, dict[str, Path]]:
+def write_crosscheck(fmus: Mapping[str, "str | os.PathLike[str]"], designs: Mapping[str, Design], *,
+                     params: Params, x0: Iterable[float], h_max: float = 1e-3) -> dict[str, dict[str, Path]]:
     """Write every FMU's artefacts beside it. ``fmus`` as returned by :func:`ipoc_cosim.fmu.build.build_all`
-    ("plant" and the design keys); the plant's params/h_max/x0 are its start values. Returns key -> files."""
+    ("plant" and the design keys); the plant's params/x0/h_max are its start values (x0 also starts the closed
+    loop of a design without its own). Returns key -> files."""
+    x0 = tuple(float(v) for v in x0)
     out: dict[str, dict[str, Path]] = {}
     for key, fmu in fmus.items():
         fmu = Path(fmu)
         if key == "plant":
             case = plant_case(params, x0, h_max, model_name=fmu.stem)
         else:
-            case = controller_case(designs[key], fmu.stem)
+            case = controller_case(designs[key], fmu.stem, x0=x0)
         out[key] = case.write(fmu.parent)
     return out
 

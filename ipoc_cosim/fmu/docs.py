@@ -1,16 +1,14 @@
-"""The FMUs' variable reference (``docs/fmus.md``), generated from the interface tables:
-``python -m ipoc_cosim.fmu --markdown > docs/fmus.md``."""
+"""The FMUs' variable reference (``docs/fmus.md``), generated from the interface tables and a plant interface
+the caller gives (its start values are shown): ``python docs/generate.py --fmus`` writes it for the paper's
+case."""
 from __future__ import annotations
 
-from typing import Sequence
-
-from .interface import (DEFAULT_EXPERIMENT, PLANT_MODEL_NAME, Interface, Variable, controller_interface_from_values,
-                        plant_interface)
+from .interface import DEFAULT_EXPERIMENT, PLANT_MODEL_NAME, Interface, Variable, controller_interface_from_values
 from .interface import fuzzy_controller_interface_from_values
 
-__all__ = ["MARKDOWN_COMMAND", "markdown", "markdown_table", "main"]
+__all__ = ["MARKDOWN_COMMAND", "markdown", "markdown_table"]
 
-MARKDOWN_COMMAND = "python -m ipoc_cosim.fmu --markdown > docs/fmus.md"
+MARKDOWN_COMMAND = "python docs/generate.py --fmus"
 
 
 def _cell(text: object) -> str:
@@ -56,12 +54,9 @@ def markdown_table(interface: Interface, *, starts: bool = True) -> str:
     return "\n".join(lines)
 
 
-def markdown() -> str:
-    """docs/fmus.md: the plant (paper preset start values) and the controller layouts, PDC and fuzzy-Lyapunov
-    (start values: the design's)."""
-    from ..paper import PAPER
-
-    plant = plant_interface(PAPER.params, PAPER.x0, 1e-3)
+def markdown(plant: Interface, starts_note: str) -> str:
+    """docs/fmus.md: the plant ``plant`` (its start values shown; ``starts_note``: the sentence saying whose they
+    are) and the controller layouts, PDC and fuzzy-Lyapunov (start values: the design's)."""
     pdc = _controller_layout()
     t0, t1, dt = DEFAULT_EXPERIMENT
     return "\n".join([
@@ -80,8 +75,7 @@ def markdown() -> str:
         "",
         "Eq. (4): input force u, the state as outputs, each communication step h integrated by ceil(h/h_max) RK4",
         "sub-steps with u held; `der(...)` is eq. (4)'s right-hand side at the current state and input (for Model",
-        "Exchange). Start values: the paper preset (g = 9.81 m/s2), x0 = (0, 0, π/6, 0), h_max = 1 ms (`ipoc-cosim",
-        "build` and `build_plant_fmu` set them).",
+        f"Exchange). {starts_note}",
         "",
         markdown_table(plant),
         "",
@@ -127,17 +121,3 @@ def _fuzzy_layout() -> Interface:
         phi_max=1.0, dphi_max=1.0,
         metadata={"alpha": 1.0, "lambda": 1.0, "mu": 1.0, "certificate_margin": 1.0, "region": False,
                   "theorem": "-", "variant": "-"})
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m ipoc_cosim.fmu --markdown``: print docs/fmus.md."""
-    import argparse
-    import sys
-
-    parser = argparse.ArgumentParser(prog="python -m ipoc_cosim.fmu",
-                                     description="Print the FMUs' variable reference (docs/fmus.md).")
-    parser.add_argument("--markdown", action="store_true", required=True, help="Markdown tables")
-    parser.parse_args(argv)
-    sys.stdout.write(markdown())
-    return 0
-

@@ -39,9 +39,10 @@ def _row(cells: Sequence[str], tag: str = "td") -> str:
 
 
 def documentation_html(interface: Interface, *, capabilities: Sequence[str] = (),
-                       binaries: Sequence[str] = (), figure: str | None = None) -> bytes:
+                       binaries: Sequence[str] = (), figure: str | None = None, caption: str = "") -> bytes:
     """The page (UTF-8) for ``interface``; ``capabilities``: lines on what the FMU supports; ``binaries``: its
-    platform folders; ``figure``: the closed-loop response image's path relative to the page, if any."""
+    platform folders; ``figure``: the closed-loop response image's path relative to the page, if any, and
+    ``caption`` the sentence on what it shows (:meth:`.response.FigureCase.caption`)."""
     name = html.escape(interface.model_name)
     parts = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">', f"<title>{name}</title>",
              "<style>body{font-family:sans-serif;max-width:70em;margin:2em auto}table{border-collapse:collapse}"
@@ -56,9 +57,7 @@ def documentation_html(interface: Interface, *, capabilities: Sequence[str] = ()
     if figure:
         f = html.escape(figure)
         parts += ["<h2>Closed-loop response</h2>",
-                  "<p>The paper's plant (l = 0.3 m, g = 9.81 m/s^2, the design's masses) under this controller's law "
-                  "from the paper's x0 = (0, 0, pi/6, 0), by the project's reference ODE (u held over each step, "
-                  "RK4), not by running this FMU.</p>",
+                  f"<p>{html.escape(caption, quote=False)}</p>",
                   f'<p><a href="{f}"><img src="{f}" alt="closed-loop response" width="700"></a></p>']
     if capabilities or binaries:
         parts += ["<h2>This FMU</h2>", "<ul>", *(f"<li>{html.escape(c)}</li>" for c in capabilities)]

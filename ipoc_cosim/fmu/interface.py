@@ -8,7 +8,7 @@ dependencies of outputs and derivatives (ModelStructure Outputs/Derivatives; FMI
 and continuous states); ``initial_dependencies`` those at initialization (InitialUnknowns: inputs, parameters
 and states with initial exact).
 
-``python -m ipoc_cosim.fmu --markdown`` prints the reference tables (``docs/fmus.md``, see :mod:`.docs`).
+``python docs/generate.py --fmus`` writes the reference tables (``docs/fmus.md``, see :mod:`.docs`).
 """
 from __future__ import annotations
 

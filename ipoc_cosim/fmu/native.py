@@ -30,7 +30,7 @@ from ..errors import InputError
 from .bundling import PLACEHOLDER_GUID as _PLACEHOLDER_GUID
 from .bundling import native_guid, write_zip
 from .documentation import DOCUMENTATION_FILE, documentation_html
-from .response import FIGURE_FILE, response, response_svg
+from .response import FIGURE_FILE, FigureCase, response, response_svg
 from .errors import FmuBuildError
 from .interface import BOUND_NAMES, DEFAULT_EXPERIMENT, G_NAMES, K_NAMES, Q_NAMES, ZA_NAMES, ZB_NAMES, Interface, Variable
 from .model_description import model_description_xml
@@ -451,12 +451,14 @@ def _model_description(interface: Interface, guid: str, default_experiment: tupl
 # ---- the FMU ---------------------------------------------------------------------------------------------
 def build_native_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *,
                      default_experiment: tuple[float, float, float] = DEFAULT_EXPERIMENT,
-                     platforms: "str | Sequence[str] | None" = None, fmi: int = 2) -> Path:
+                     platforms: "str | Sequence[str] | None" = None, fmi: int = 2,
+                     figure: FigureCase | None = None) -> Path:
     """Write ``<dest_dir>/<model_name>.fmu`` (FMI ``fmi``: 2 or 3; the FMI 3.0 FMU's instantiationToken is derived
     from its content as the FMI 2.0 one's GUID): Co-Simulation and Model Exchange, ``sources/`` and a binary per
     platform (``platforms``: names from :data:`.platforms.PLATFORM_NAMES`; None: every one that can be built
     here, see :func:`plan_platforms`); the start values are the interface's (the baked-in gains, bounds, Q and
-    parameters).
+    parameters). ``figure``: a controller's documentation figure, its law on that plant from that x0 (None: no
+    figure).
 
     Raises :class:`NativeBuildError` when no C compiler or no cmake is found, a named platform's cross compiler
     is missing, or a build fails.
@@ -482,12 +484,13 @@ def build_native_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(data)
         files.update(_build_binaries(unzipdir, Path(tmp), interface.model_name, targets, fmi))
-    traj = response(interface)
+    traj = response(interface, figure) if figure is not None else None
     if traj is not None:
         files[FIGURE_FILE] = response_svg(traj, f"{interface.model_name}: closed-loop response (reference ODE)")
     files[DOCUMENTATION_FILE] = documentation_html(
         interface, capabilities=CAPABILITIES3 if fmi == 3 else CAPABILITIES, binaries=[p.folder(fmi) for p in targets],
-        figure=FIGURE_FILE.removeprefix("documentation/") if traj is not None else None)
+        figure=FIGURE_FILE.removeprefix("documentation/") if traj is not None else None,
+        caption=figure.caption() if traj is not None and figure is not None else "")
     path = write_zip(dest / f"{interface.model_name}.fmu", files)
     _validate(path)
     return path

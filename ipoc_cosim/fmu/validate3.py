@@ -2,24 +2,25 @@
 
 - :func:`scalar_view`: fmpy's FMI 3.0 model description seen as the interface table's scalars (the arrays K, s_min,
   s_max, Q split into ``K[r,c]``... with their start values and value references, ``time`` left out), so that
-  :func:`.validate.interface_of`, the baked-gains and the behaviour checks read it as they read an FMI 2.0 one;
+  :func:`.interface_check.interface_of`, the baked-gains and the behaviour checks read it as they read an FMI 2.0
+  one;
 - :func:`description3_problems`: the modelDescription must be, byte for byte, the one the builder writes for the
   interface (:func:`.model_description3.model_description3_xml`) with the declared token, generation tool and
   default experiment;
-- :class:`Fmi3AsFmi2`: fmpy's FMU3Slave with the FMI 2.0 calls those checks make (setupExperiment,
-  enterInitializationMode, getReal/setReal by the table's value references, doStep).
+- the instance those checks run is :mod:`ipoc_cosim.cosim.binding`'s, for FMI 3.0 as for FMI 2.0
+  (:class:`.behaviour.Probe` reads an array element through its array).
 """
 from __future__ import annotations
 
 import re
 from itertools import product
 from types import SimpleNamespace
-from typing import Any, Sequence
+from typing import Any
 
 from .interface import Interface
 from .model_description3 import TIME_NAME, model_description3_xml
 
-__all__ = ["scalar_view", "description3_problems", "Fmi3AsFmi2", "is_fmi3"]
+__all__ = ["scalar_view", "description3_problems", "is_fmi3"]
 
 _TYPE2 = {"Float64": "Real", "Boolean": "Boolean", "String": "String"}
 
@@ -53,7 +54,7 @@ def scalar_view(md: Any) -> Any:
 
     view = SimpleNamespace(**{name: getattr(md, name) for name in attrs.fields_dict(type(md))})
     view.modelVariables = out
-    view.fmi3_description = md  # the arrays, for an instance (Fmi3AsFmi2)
+    view.fmi3_description = md  # the arrays, for an instance (behaviour.Probe)
     return view
 
 
@@ -81,53 +82,3 @@ def description3_problems(description: bytes, interface: Interface) -> list[str]
                                                                                           len(want_lines)))
     line = got_lines[k].decode("utf-8", "replace").strip()[:160] if k < len(got_lines) else "(end)"
     return [f"the FMI 3.0 modelDescription differs from the one its interface gives, from line {k + 1}: {line}"]
-
-
-class Fmi3AsFmi2:
-    """An instantiated FMU3Slave answering the FMI 2.0 calls of :mod:`.validate` (value references of the table:
-    an element of an array is read and written through its array)."""
-
-    def __init__(self, md: Any, unzipdir: str) -> None:
-        from fmpy.fmi3 import FMU3Slave
-
-        self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName="validate")
-        self.dll = self.fmu.dll
-        self.fmu.instantiate()
-        self._head: dict[int, tuple[int, int, int]] = {}  # element vr -> (array vr, offset, size)
-        for v in md.modelVariables:
-            n = 1
-            for d in v.dimensions:
-                n *= int(d.start)
-            for k in range(n):
-                self._head[v.valueReference + k] = (v.valueReference, k, n)
-        self._start = 0.0
-
-    def setupExperiment(self, startTime: float = 0.0, **_: Any) -> None:
-        self._start = startTime
-
-    def enterInitializationMode(self) -> None:
-        self.fmu.enterInitializationMode(startTime=self._start)
-
-    def exitInitializationMode(self) -> None:
-        self.fmu.exitInitializationMode()
-
-    def getReal(self, vrs: Sequence[int]) -> list[float]:
-        out = []
-        for vr in vrs:
-            head, k, n = self._head[vr]
-            out.append(self.fmu.getFloat64([head], nValues=n)[k])
-        return out
-
-    def setReal(self, vrs: Sequence[int], values: Sequence[float]) -> None:
-        for vr, value in zip(vrs, values):
-            head, k, n = self._head[vr]
-            current = self.fmu.getFloat64([head], nValues=n)
-            current[k] = value
-            self.fmu.setFloat64([head], current)
-
-    def doStep(self, currentCommunicationPoint: float, communicationStepSize: float) -> None:
-        self.fmu.doStep(currentCommunicationPoint, communicationStepSize)
-
-    def freeInstance(self) -> None:
-        self.fmu.freeInstance()

@@ -11,6 +11,7 @@ from typing import Any
 
 from .._compat.libcosimpy import last_error, libcosimc
 from ..cosim import CosimResult, System, count_steps
+from ..cosim.binding import read_fmu
 from ..cosim.errors import SystemSpecError
 from ..cosim.system import group_parameter_overrides
 from .libcosim_execution import (BOOLEAN, CONSTANT, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, STRING, CosimVar,
@@ -74,13 +75,13 @@ def run_system_here(system: System, stop_time: float | None, step: float | None,
         try:
             indices: dict[str, int] = {}
             for k, inst in enumerate(system.instances):
+                # the master's checks (archive limits, modelDescription, a binary here) before libcosim opens it
+                read_fmu(inst.fmu if isinstance(inst.fmu, bytes) else Path(inst.fmu), f"instance {inst.name!r}")
                 if isinstance(inst.fmu, bytes):
                     path = Path(tmp) / f"{k}_{inst.name}.fmu"
                     path.write_bytes(inst.fmu)
                 else:
                     path = Path(inst.fmu).resolve()
-                    if not path.is_file():
-                        raise SystemSpecError(f"instance {inst.name!r}: FMU file {str(path)!r} does not exist")
                 slave = CosimLocalSlave(str(path), inst.name)
                 run.keep.append(slave)
                 if not slave.ptr():

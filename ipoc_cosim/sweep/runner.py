@@ -200,6 +200,7 @@ def _prepare(store: Store, spec: SweepSpec, designs: Mapping[str, Design], point
             fmi3 = backend == "native-fmi3"
             fmus = {k.removeprefix(f"{FMI3_SUBDIR}/"): p for k, p in build_all(
                 store.out / "fmu", designs, params=next(iter(designs.values())).params,
+                x0=(0.0, 0.0, 0.0, 0.0),  # a start value only: every point sets its own x0
                 backend="native" if fmi3 else backend, fmi="3" if fmi3 else "2").items()}
         fmu_data = _fmu_bytes(fmus, names)
     keys = {k: fmu_key(v) for k, v in fmu_data.items()}
