@@ -115,6 +115,28 @@ def test_fmus_as_bytes_and_parameter_overrides(built_fmus):
     assert max(float(np.max(np.abs(lc[c] - jac[c]))) for c in jac.columns) <= 1e-9
 
 
+def test_the_masters_fmu_checks_run_before_libcosim_opens_an_fmu(built_fmus, tmp_path):
+    """cosim.binding.read_fmu: a non-FMU, a missing file and an FMU without this platform's binary get the master's
+    one-line SystemSpecError, before libcosim extracts anything."""
+    import io
+    import zipfile
+
+    def system_with(plant):
+        return closed_loop_system(plant, built_fmus["theorem2"])
+
+    with pytest.raises(SystemSpecError, match=r"instance 'plant' \(FMU given as 5 bytes\) is not an FMU: not a zip"):
+        libcosim.run_system(system_with(b"hello"), 0.1, step=1e-3, isolate=False)
+    with pytest.raises(SystemSpecError, match="instance 'plant': FMU file .* does not exist"):
+        libcosim.run_system(system_with(tmp_path / "missing.fmu"), 0.1, step=1e-3, isolate=False)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(built_fmus["plant"]) as zin, zipfile.ZipFile(buf, "w") as zout:
+        for info in zin.infolist():
+            if not info.filename.startswith("binaries/"):
+                zout.writestr(info, zin.read(info))
+    with pytest.raises(SystemSpecError, match="no binary for this platform"):
+        libcosim.run_system(system_with(buf.getvalue()), 0.1, step=1e-3, isolate=False)
+
+
 def test_bad_arguments_are_refused(system):
     with pytest.raises(SystemSpecError, match="whole number of ns"):
         libcosim.run_system(system, 1.0, step=1.0000005e-3)
