@@ -80,7 +80,8 @@ def main() -> None:
         native = (build_native_fmu(plant_interface(design.params, PAPER.x0, 1e-3), Path(tmp) / "n"),
                   build_native_fmu(controller_interface(design), Path(tmp) / "n"))
         t_build = time.perf_counter() - t0
-        python = (build_plant_fmu(Path(tmp) / "p", params=design.params, x0=PAPER.x0), build_controller_fmu(design, Path(tmp) / "p"))
+        python = (build_plant_fmu(Path(tmp) / "p", params=design.params, x0=PAPER.x0),
+                  build_controller_fmu(design, Path(tmp) / "p"))
         runs, times = {}, {}
         for name, (plant, ctrl) in (("native", native), ("pythonfmu", python)):
             with Master(closed_loop_system(plant, ctrl, x0_parameters(PAPER.x0)), step=1e-3) as master:

@@ -25,8 +25,12 @@ from fmu_helpers import Fmu
 from test_native_fmi2_features import _loop, check_controller_documentation
 from ipoc_cosim.fmu.interface import controller_interface, plant_interface
 from ipoc_cosim.fmu.native import build_native_fmu
+from ipoc_cosim.fmu.response import FigureCase
 from ipoc_cosim.paper import PAPER
 from ipoc_cosim.params import STATE_NAMES
+
+#: The controller FMUs' documentation figure: the paper's plant and x0, as build_all gives it for the paper's case.
+FIGURE = FigureCase(PAPER.params, PAPER.x0, "paper's")
 
 pytestmark = [pytest.mark.slow,  # builds the native plant and Theorem 2 controller, FMI 2.0 and 3.0
               pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler")]
@@ -42,7 +46,8 @@ def fmus(tmp_path_factory, designs) -> dict[str, tuple[Path, Path]]:
     for fmi in (2, 3):
         for key, interface in (("plant", plant_interface(d.params, PAPER.x0, 1e-3)),
                                ("controller", controller_interface(d))):
-            path = build_native_fmu(interface, root / f"fmi{fmi}", platforms="linux64", fmi=fmi)
+            path = build_native_fmu(interface, root / f"fmi{fmi}", platforms="linux64", fmi=fmi,
+                                    figure=FIGURE if key == "controller" else None)
             with zipfile.ZipFile(path) as zf:
                 zf.extractall(root / f"{key}{fmi}")
             out[f"{key}{fmi}"] = (path, root / f"{key}{fmi}")
@@ -285,7 +290,8 @@ def test_fmi3_build_is_reproducible(fmus, designs, tmp_path):
     again = build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3), tmp_path,
                              platforms="linux64", fmi=3)
     assert again.read_bytes() == fmus["plant3"][0].read_bytes()
-    again = build_native_fmu(controller_interface(designs["theorem2"]), tmp_path, platforms="linux64", fmi=3)
+    again = build_native_fmu(controller_interface(designs["theorem2"]), tmp_path, platforms="linux64", fmi=3,
+                             figure=FIGURE)
     assert again.read_bytes() == fmus["controller3"][0].read_bytes()  # its documentation/response.svg included
 
 
