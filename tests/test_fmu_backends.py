@@ -14,7 +14,7 @@ from ipoc_cosim.design import Design
 from ipoc_cosim.fmu.build import build_all
 from ipoc_cosim.fmu.errors import FmuBuildError
 from ipoc_cosim.fmu.interface import Interface
-from ipoc_cosim.fmu.pythonfmu import build_pythonfmu_fmu
+from ipoc_cosim.fmu.pythonfmu_backend import build_pythonfmu_fmu
 
 
 def _stand_in(calls: list) -> types.ModuleType:

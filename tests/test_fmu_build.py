@@ -25,7 +25,7 @@ from ipoc_cosim.fmu.errors import FmuBuildError
 from ipoc_cosim.fmu.interface import (BOUND_NAMES, K_NAMES, Q_NAMES, controller_interface, controller_model_name,
                                       plant_interface)
 from ipoc_cosim.fmu.model_description import model_description_xml
-from ipoc_cosim.fmu.pythonfmu import package_version
+from ipoc_cosim.fmu.pythonfmu_backend import package_version
 from ipoc_cosim.fmu.validate import fmutool_check, validate_fmu
 from ipoc_cosim.paper import PAPER
 from ipoc_cosim.params import Params

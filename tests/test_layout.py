@@ -14,8 +14,6 @@ from test_imports import MODULES, PACKAGE, imports_of
 #: Module names more than one subpackage uses on purpose, and why.
 SHARED_ON_PURPOSE = {
     "errors": "each layer's exceptions (ipoc_cosim.errors holds the two roots every other one derives from)",
-    "pythonfmu": "_compat.pythonfmu is named for its dependency like every shim; fmu.pythonfmu is the pythonfmu "
-                 "backend (to be renamed: issue 19)",
 }
 KERNELS = ("ipoc_cosim.plant", "ipoc_cosim.memberships", "ipoc_cosim.pdc")
 

@@ -1,7 +1,7 @@
 """What the pythonfmu slaves of ipoc_cosim's FMUs (``IpocPlant``, the PDC controllers) share: setup, the FMI
 state, error reporting and the workaround for pythonfmu 0.7's reference-count bug on exceptions.
 
-``ipoc_cosim.fmu.pythonfmu`` bundles this file in every FMU's ``resources/`` as ``_ipoc_fmu_support_<8 hex of its
+``ipoc_cosim.fmu.pythonfmu_backend`` bundles this file in every FMU's ``resources/`` as ``_ipoc_fmu_support_<8 hex of its
 SHA-256>`` (same content, same name: FMUs share it safely in one process, different versions never collide) and
 writes that name into the slave script's ``SUPPORT``. It is one plain module: once imported it no longer needs
 its file, so the extraction folder of the FMU that imported it first may be deleted.

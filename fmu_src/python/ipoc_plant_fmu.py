@@ -5,7 +5,7 @@ FMI 2.0 co-simulation. Input ``u`` (N, force on the cart); outputs the state ``x
 n = substeps(h, h_max) classic RK4 sub-steps of length h/n <= h_max, u held constant over the step. The locals
 ``der(x_d)`` .. ``der(dphi)`` are eq. (4)'s right-hand side at the current state and the held u.
 
-This file is a template: ``ipoc_cosim.fmu.pythonfmu`` rewrites the build-time configuration block below (the
+This file is a template: ``ipoc_cosim.fmu.pythonfmu_backend`` rewrites the build-time configuration block below (the
 names of the kernel package and of the support module bundled in the FMU's resources, and the interface table
 of ``ipoc_cosim.fmu.interface`` as JSON: names, causalities, start values) and saves the result under a module
 name unique to its content. The placeholder CONFIG holds no table: only the builder's rendering can be
@@ -22,7 +22,7 @@ from types import MappingProxyType
 
 from pythonfmu import Fmi2Slave
 
-# --- build-time configuration (rewritten by ipoc_cosim.fmu.pythonfmu) ---
+# --- build-time configuration (rewritten by ipoc_cosim.fmu.pythonfmu_backend) ---
 KERNELS = "ipoc_cosim"
 SUPPORT = "_fmu_support"
 CONFIG = "{}"

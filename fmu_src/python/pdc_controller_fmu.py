@@ -14,7 +14,7 @@ FMI 2.0 co-simulation, one FMU per design, gains baked in as parameter start val
   design's metadata ``alpha``, ``lambda``, ``mu``,
   ``certificate_margin`` (those the design defines), ``region``, ``theorem``, ``variant``.
 
-This file is a template: ``ipoc_cosim.fmu.pythonfmu`` renames the class to the FMU's model name, rewrites the
+This file is a template: ``ipoc_cosim.fmu.pythonfmu_backend`` renames the class to the FMU's model name, rewrites the
 build-time configuration block (names of the kernel package and of the support module, the interface table of
 ``ipoc_cosim.fmu.interface`` as JSON, whose start values are the design's gains, bounds and Q) and saves the
 result under a module name unique to its content. Its placeholder CONFIG holds no table: only the builder's
@@ -35,7 +35,7 @@ import math
 
 from pythonfmu import Fmi2Slave
 
-# --- build-time configuration (rewritten by ipoc_cosim.fmu.pythonfmu) ---
+# --- build-time configuration (rewritten by ipoc_cosim.fmu.pythonfmu_backend) ---
 KERNELS = "ipoc_cosim"
 SUPPORT = "_fmu_support"
 CONFIG = "{}"

@@ -99,7 +99,7 @@ def build_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *, backe
         raise InputError("build_fmu builds with one backend: 'pythonfmu' or 'native'")
     dest_dir = Path(dest_dir)
     if backend == "pythonfmu":
-        from .pythonfmu import build_pythonfmu_fmu
+        from .pythonfmu_backend import build_pythonfmu_fmu
 
         if fmi != 2:
             raise InputError("the pythonfmu backend writes FMI 2.0 FMUs only: FMI 3.0 needs --backend native")

@@ -66,7 +66,7 @@ def render_slave(interface: Interface, kernels: str, support: str) -> str:
     template_name, template_class = TEMPLATES[interface.kind]
     template = fmu_source("python", template_name).decode("utf-8")
     config = {"description": interface.description, "version": package_version(), "variables": _table(interface)}
-    block = ("# --- build-time configuration (written by ipoc_cosim.fmu.pythonfmu) ---\n"
+    block = ("# --- build-time configuration (written by ipoc_cosim.fmu.pythonfmu_backend) ---\n"
              f"KERNELS = {kernels!r}\n"
              f"SUPPORT = {support!r}\n"
              f"CONFIG = {json.dumps(config, allow_nan=False, sort_keys=True)!r}\n"
