@@ -1,7 +1,13 @@
 """ipoc-cosim: T–S fuzzy PDC controllers for the inverted pendulum on a cart, designed from LMIs, packaged as
-FMI 2.0 FMUs and co-simulated.
+FMI 2.0 / 3.0 FMUs and co-simulated.
 
-The names a user needs, in the order of the work::
+The main job, the paper's case end to end (what ``ipoc-cosim run`` does)::
+
+    from ipoc_cosim import run_paper
+
+    summary = run_paper("results")   # designs, FMUs, co-simulations, references, figures -> results/
+
+The names a user needs for one step at a time, in the order of the work::
 
     from ipoc_cosim import PAPER, paper_model, theorem2, build_all, closed_loop_system, simulate
 
@@ -17,8 +23,6 @@ request failed); see :mod:`ipoc_cosim.errors`.
 from __future__ import annotations
 
 import importlib
-import sys
-import types
 from typing import Any
 
 # public name -> module that defines it (imported on first use)
@@ -29,10 +33,11 @@ _EXPORTS: dict[str, str] = {
     "TSModel": "ts_model",                                         # the T–S fuzzy model (16 rules)
     "paper_model": "paper",                                        # the paper's T–S model
     **dict.fromkeys(("theorem1", "theorem2", "max_alpha"), "lmi"),  # PDC design from LMIs
-    "lqr": "lqr",                                                  # the LQR baseline (a Design too)
+    "lqr_design": "lqr",                                           # the LQR baseline (a Design too)
     "Design": "design",                                            # gains, certificate, JSON round trip
     "build_all": "fmu",                                            # plant + controller FMUs
     "closed_loop_system": "closed_loop",                           # two FMUs -> a System
+    "run_paper": "experiment",                                     # the main job: the paper's case end to end
     **dict.fromkeys(("System", "Master", "simulate"), "cosim"),    # the FMI 2.0 co-simulation master
     "load_system": "ssp",                                          # a system file: JSON or SSP 1.0
     **dict.fromkeys(("SweepSpec", "run_sweep"), "sweep"),          # many closed-loop runs, serially or on Dask
@@ -57,19 +62,3 @@ def __getattr__(name: str) -> Any:
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
-
-class _Package(types.ModuleType):
-    """This package's module type: a submodule import does not rebind a public name of the same name.
-
-    Importing ``ipoc_cosim.lqr`` would otherwise set the attribute ``ipoc_cosim.lqr`` to the module, so the
-    name would be the function or the module depending on import order. The submodule stays in sys.modules,
-    and ``from ipoc_cosim.lqr import ...`` works as usual (``import ipoc_cosim.lqr as m`` gives the function).
-    """
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if isinstance(value, types.ModuleType) and name in _EXPORTS and value.__name__ == f"{__name__}.{name}":
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package

@@ -12,6 +12,9 @@ from typing import BinaryIO, Callable, Iterable
 
 from .errors import InputError
 
+__all__ = ["INPUT_FOLDER_FILES", "PathLike", "atomic_write", "atomic_write_text", "check_output_dir",
+           "check_output_file", "check_spares_inputs", "input_files", "same_file"]
+
 PathLike = "str | os.PathLike[str]"
 
 

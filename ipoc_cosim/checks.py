@@ -2,7 +2,7 @@
 > 0 or >= 0, an integer >= 1, and a JSON-safe value.
 
 Each check returns the value as a ``float`` or raises ``error`` (default :class:`~ipoc_cosim.errors.InputError`;
-the master passes its :class:`~ipoc_cosim.cosim.errors.SystemSpecError`) with one line naming what, the value,
+the master passes its :class:`~ipoc_cosim.errors.SystemSpecError`) with one line naming what, the value,
 the unit and what is allowed: ``step must be a finite number > 0 s, got 0``. numpy scalars count as real numbers
 (numpy registers them with :mod:`numbers`). Imports only :mod:`ipoc_cosim.errors` and :mod:`ipoc_cosim.numbers`.
 """

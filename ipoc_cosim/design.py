@@ -29,6 +29,8 @@ from .lmi_blocks import Certificate
 from .memberships import BITS
 from .params import Box, Params
 
+__all__ = ["Design", "FORMAT", "THEOREMS"]
+
 THEOREMS: tuple[str, ...] = ("theorem1", "theorem2", "lqr", "fuzzy")
 FORMAT = "ipoc-cosim-design/1"
 

@@ -27,10 +27,10 @@ from .atomic import atomic_write_text, check_output_dir
 from .checks import finite, finite_or_none, fits_memory, positive
 from .closed_loop import PLANT, Diverged, assess, closed_loop_system, diverged_stop, trajectory_columns, x0_parameters
 from .cosim import count_steps, simulate
+from .cosim.system import DEFAULT_ALGORITHM, check_algorithm
 from .design import Design
-from .errors import InputError, RunError
+from .errors import FmuBuildError, InputError, RunError
 from .fmu.build import FMI3_SUBDIR, NATIVE_SUBDIR, build_all, native_unavailable
-from .fmu.errors import FmuBuildError
 from .metrics import metrics
 from .paper import PAPER, REPORTED, paper_model, run_designs
 from .params import STATE_NAMES, Params
@@ -38,7 +38,6 @@ from .plots import plot_runs
 
 __all__ = ["check_horizon", "check_run_folder", "compare", "format_table", "previous_run", "run_files", "run_paper"]
 
-ALGORITHM_SEMANTICS = {"gauss-seidel": "gauss-seidel", "jacobi": "jacobi"}
 
 
 def compare(cols: Mapping[str, np.ndarray], ref: reference.Trajectory) -> dict[str, float]:
@@ -72,7 +71,7 @@ def check_horizon(stop_time: float, step: float) -> int:
 
 
 def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_time: float = 20.0,
-              step: float = 1e-3, algorithm: str = "gauss-seidel", params: Params | None = None,
+              step: float = 1e-3, algorithm: str = DEFAULT_ALGORITHM, params: Params | None = None,
               designs: Mapping[str, Design] | None = None, progress: bool | None = None,
               report: Callable[[str], None] | None = None, native: bool = True, fmi: int = 2) -> dict[str, Any]:
     """Run the paper's experiment end to end; returns the summary written to ``out_dir/summary.json``.
@@ -87,8 +86,7 @@ def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_ti
     and its own files (partial logs ``<design>.partial.csv``) in ``<out_dir>.partial/``, which the error
     message names. ``report`` gets one line per phase (design, build, each co-simulation, figures).
     """
-    if algorithm not in ALGORITHM_SEMANTICS:
-        raise InputError(f"algorithm must be one of {', '.join(ALGORITHM_SEMANTICS)}, got {algorithm!r}")
+    check_algorithm(algorithm, "algorithm", error=InputError)
     if fmi not in (2, 3):
         raise InputError(f"fmi must be 2 or 3, got {fmi!r}")
     if designs is not None and not isinstance(designs, Mapping):
@@ -265,11 +263,10 @@ def _run_into(out: Path, variant: str, stop_time: float, step: float, algorithm:
                                    out)
         cols = trajectory_columns(result.data)
         runs[name] = cols
-        sem = ALGORITHM_SEMANTICS[algorithm]
         report(f"run: {name} {result.status}; reference solutions ...")
-        refs = {"sampled_rk4": reference.sampled(plant_params, design, PAPER.x0, stop_time, step, semantics=sem),
+        refs = {"sampled_rk4": reference.sampled(plant_params, design, PAPER.x0, stop_time, step, semantics=algorithm),
                 "sampled_solve_ivp": reference.sampled(plant_params, design, PAPER.x0, stop_time, step,
-                                                       semantics=sem, integrator="solve_ivp"),
+                                                       semantics=algorithm, integrator="solve_ivp"),
                 "continuous": reference.continuous(plant_params, design, PAPER.x0, stop_time, dt_out=step)}
         m = metrics(cols["time"], np.column_stack([cols[n] for n in STATE_NAMES]), cols["u"])
         phi_ext, dphi_ext, inside = design.level_set_extent(PAPER.x0)

@@ -27,6 +27,8 @@ from .params import initial_state
 from .lmi_blocks import _TRIU, NZ, PAIRS, Certificate, LmiOptions, _x0, certify, lmi_blocks, split  # noqa: F401 (public here too)
 from .ts_model import TSModel
 
+__all__ = ["DesignError", "LmiProblem", "MARGIN", "NV", "SOLVERS", "max_alpha", "synthesize", "theorem1", "theorem2"]
+
 MARGIN = 1e-6
 SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS")
 NV = NZ + 4 * N_RULES

@@ -20,8 +20,10 @@ from .ts_model import TSModel, linearisation
 Q_DEFAULT = (1.0, 1.0, 10.0, 1.0)
 R_DEFAULT = 0.1
 
+__all__ = ["Q_DEFAULT", "R_DEFAULT", "lqr_design"]
 
-def lqr(model: TSModel, q: tuple[float, float, float, float] = Q_DEFAULT, r: float = R_DEFAULT) -> Design:
+
+def lqr_design(model: TSModel, q: tuple[float, float, float, float] = Q_DEFAULT, r: float = R_DEFAULT) -> Design:
     """LQR gain for the linearisation of ``model.params``; q: diagonal state weights (> 0), r: input weight (> 0)."""
     q_arr = np.asarray(q, dtype=float)
     if q_arr.shape != (4,) or not np.all(np.isfinite(q_arr)) or np.any(q_arr <= 0):

@@ -16,6 +16,9 @@ import math
 
 import numpy as np
 
+__all__ = ["BITS", "N_PREMISES", "N_RULES", "memberships", "memberships_scalar", "premise_bounds", "premises",
+           "premises_scalar", "sinc"]
+
 N_PREMISES = 4
 N_RULES = 16
 

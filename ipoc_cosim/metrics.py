@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+__all__ = ["BAND", "Metrics", "metrics", "settling_time"]
+
 BAND = 0.02
 
 

@@ -10,6 +10,8 @@ import re
 
 from .errors import InputError
 
+__all__ = ["SYNTAX", "parse_number", "parse_numbers", "show"]
+
 _FACTOR = r"(?:\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?|pi|π)"
 _NUMBER = re.compile(rf"\s*([+-]?)\s*({_FACTOR}(?:\s*[*/]\s*{_FACTOR})*)\s*\Z")
 _TOKEN = re.compile(rf"([*/]?)\s*({_FACTOR})")

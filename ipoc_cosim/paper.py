@@ -46,13 +46,13 @@ def paper_designs(variant: str = "exact", params: Params | None = None, solver: 
                   preset: Preset = PAPER) -> "dict[str, Design]":
     """Theorem 1, Theorem 2 (alpha = 0.9, lambda = 7, C = [x_d; phi], x0 of the paper) and the LQR baseline."""
     from .lmi import theorem1, theorem2
-    from .lqr import lqr
+    from .lqr import lqr_design
 
     model = paper_model(variant, params, preset)
     return {
         "theorem1": theorem1(model, solver=solver),
         "theorem2": theorem2(model, alpha=ALPHA, lam=LAM, x0=preset.x0, solver=solver),
-        "lqr": lqr(model),
+        "lqr": lqr_design(model),
     }
 
 

@@ -14,6 +14,8 @@ from .checks import finite, positive
 from .errors import InputError
 from .numbers import show
 
+__all__ = ["Box", "G_EARTH", "Params", "Preset", "STATE_NAMES", "STATE_UNITS", "initial_state"]
+
 STATE_NAMES: tuple[str, ...] = ("x_d", "dx_d", "phi", "dphi")
 STATE_UNITS: tuple[str, ...] = ("m", "m/s", "rad", "rad/s")
 

@@ -11,6 +11,8 @@ import numpy as np
 
 from .memberships import memberships, memberships_scalar, premises, premises_scalar
 
+__all__ = ["lyapunov_scalar", "pdc", "pdc_scalar"]
+
 
 def pdc_scalar(K: "list[list[float]]", bounds: "list[tuple[float, float]]", m0: float, m1: float,
                x_d: float, dx_d: float, phi: float, dphi: float) -> tuple[float, list[float], bool]:

@@ -12,6 +12,8 @@ import sys
 from collections.abc import Iterator
 from typing import Any, TextIO
 
+__all__ = ["ReaderGone", "plug_closed_std_fds", "stdout_reader_may_leave"]
+
 
 class ReaderGone:
     """A text stream wrapper that swallows EPIPE: after the reader has gone, writes are discarded."""

@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+__all__ = ["rhs", "rhs_scalar", "rk4_step", "rk4_step_scalar", "substeps"]
+
 
 def rhs_scalar(m0: float, m1: float, l: float, g: float,
                x_d: float, dx_d: float, phi: float, dphi: float, u: float) -> tuple[float, float, float, float]:

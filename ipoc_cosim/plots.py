@@ -14,6 +14,8 @@ from .atomic import atomic_write
 from .cosim.recorder import read_csv
 from .errors import InputError
 
+__all__ = ["COLOURS", "FIGURES", "LABELS", "blank_signals", "missing_signals", "plot_runs", "read_csv_columns"]
+
 FIGURES: tuple[tuple[str, str, str, str], ...] = (
     ("fig2_cart_position.png", "x_d", "cart position x_d (m)", "Fig. 2: cart position"),
     ("fig3_cart_velocity.png", "dx_d", "cart velocity dx_d/dt (m/s)", "Fig. 3: cart velocity"),

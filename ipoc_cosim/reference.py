@@ -17,12 +17,16 @@ from scipy.integrate import solve_ivp
 
 from .checks import fits_memory, positive
 from .design import Design
-from .errors import InputError
+from .errors import InputError, RunError
 from .fuzzy_lyapunov import fuzzy_law_scalar, law as fuzzy_law
 from .params import Params
 from .pdc import pdc, pdc_scalar
 from .plant import rhs, rk4_step_scalar, substeps
 
+__all__ = ["INTEGRATORS", "SEMANTICS", "Trajectory", "continuous", "law", "sampled"]
+
+#: The sampled-data semantics of a master step, by the names of the master's algorithms
+#: (:data:`ipoc_cosim.cosim.system.ALGORITHMS`, equal by tests/test_layout.py; the design core imports no master).
 SEMANTICS: tuple[str, ...] = ("gauss-seidel", "jacobi")
 INTEGRATORS: tuple[str, ...] = ("rk4", "solve_ivp")
 
@@ -82,7 +86,7 @@ def continuous(plant: Params, design: Design, x0, t_end: float, dt_out: float = 
     sol = solve_ivp(f, (0.0, t_end), np.asarray(x0, dtype=float), method="DOP853", t_eval=t_eval,
                     rtol=rtol, atol=atol)
     if not sol.success:
-        raise RuntimeError(f"continuous reference failed: {sol.message}")
+        raise RunError(f"continuous reference failed: {sol.message}")
     x = sol.y.T
     return Trajectory(sol.t, x, u_of(x))
 

@@ -15,6 +15,9 @@ from .errors import InputError
 from .lqr import linearisation
 from .memberships import memberships, premises
 from .params import Params
+from .reference import SEMANTICS
+
+__all__ = ["discretise", "largest_stable_step", "origin_gain", "spectral_radius"]
 
 
 def origin_gain(design: Design) -> np.ndarray:
@@ -34,8 +37,8 @@ def discretise(plant: Params, h: float) -> tuple[np.ndarray, np.ndarray]:
 
 def spectral_radius(plant: Params, design: Design, h: float, semantics: str = "gauss-seidel") -> float:
     """Spectral radius of the linearised sampled-data loop at step h (s)."""
-    if semantics not in ("gauss-seidel", "jacobi"):
-        raise InputError(f"semantics must be gauss-seidel or jacobi, got {semantics!r}")
+    if semantics not in SEMANTICS:
+        raise InputError(f"semantics must be one of {', '.join(SEMANTICS)}, got {semantics!r}")
     Phi, Gam = discretise(plant, h)
     GK = Gam @ origin_gain(design)[None, :]
     if semantics == "gauss-seidel":

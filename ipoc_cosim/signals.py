@@ -22,6 +22,9 @@ import threading
 from collections.abc import Iterator
 from typing import Any
 
+__all__ = ["EXIT_SIGINT", "EXIT_SIGTERM", "Terminated", "WATCHED", "describe", "exit_code", "ignore_sigint",
+           "sigint_deferred", "sigint_ignored", "sigint_watch", "signal_of", "terminate_as_interrupt"]
+
 EXIT_SIGINT = 128 + signal.SIGINT    # 130
 EXIT_SIGTERM = 128 + signal.SIGTERM  # 143
 

@@ -22,6 +22,9 @@ from .memberships import BITS, N_RULES, memberships, premise_bounds, premises
 from .params import Box, Params
 from .plant import rhs
 
+__all__ = ["C_DEFAULT", "MAX_ENTRY", "TSModel", "VARIANTS", "Variant", "check_variant", "linearisation", "mismatch",
+           "state_matrices"]
+
 Variant = Literal["exact", "paper"]
 VARIANTS: tuple[str, ...] = ("exact", "paper")
 

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from ipoc_cosim import checks
-from ipoc_cosim.cosim.errors import SystemSpecError
-from ipoc_cosim.errors import InputError
+from ipoc_cosim.errors import InputError, SystemSpecError
 
 
 @pytest.mark.parametrize("value", [0, 1, -2.5, np.float64(0.1), np.float32(2), np.int64(-3), Fraction(1, 3)])

@@ -11,8 +11,7 @@ import pytest
 
 import ipoc_cosim.cli as cli
 from ipoc_cosim.cli import _args, cmd_export_ssp, cmd_simulate, main
-from ipoc_cosim.cosim.errors import CosimError, SystemSpecError
-from ipoc_cosim.errors import InputError, RunError
+from ipoc_cosim.errors import CosimError, InputError, RunError, SystemSpecError
 from ipoc_cosim.signals import Terminated
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus

@@ -44,8 +44,8 @@ def test_the_roots():
 def test_the_walk_finds_the_known_classes():
     found = _exception_classes()
     # a walk that found nothing would pass the next test vacuously
-    assert {"ipoc_cosim.errors.InputError", "ipoc_cosim.errors.RunError", "ipoc_cosim.cosim.errors.SystemSpecError",
-            "ipoc_cosim.cosim.errors.CosimError", "ipoc_cosim.cosim.errors.CosimInterrupted",
+    assert {"ipoc_cosim.errors.InputError", "ipoc_cosim.errors.RunError", "ipoc_cosim.errors.SystemSpecError",
+            "ipoc_cosim.errors.CosimError", "ipoc_cosim.errors.CosimInterrupted",
             "ipoc_cosim.lmi.DesignError", "ipoc_cosim.cli._args.UsageError"} <= set(found)
 
 
@@ -56,10 +56,10 @@ def test_every_project_exception_is_an_input_error_a_run_error_or_an_interrupt()
 
 
 @pytest.mark.parametrize("name, root", [
-    ("ipoc_cosim.cosim.errors.SystemSpecError", InputError),
+    ("ipoc_cosim.errors.SystemSpecError", InputError),
     ("ipoc_cosim.cli._args.UsageError", InputError),
-    ("ipoc_cosim.cosim.errors.CosimError", RunError),
-    ("ipoc_cosim.cosim.errors.CosimInterrupted", KeyboardInterrupt),
+    ("ipoc_cosim.errors.CosimError", RunError),
+    ("ipoc_cosim.errors.CosimInterrupted", KeyboardInterrupt),
     ("ipoc_cosim.interop.libcosim.LibcosimError", RunError),
     ("ipoc_cosim.lmi.DesignError", RunError),  # an infeasible or uncertified LMI: valid input, failed solve
 ])
@@ -69,6 +69,40 @@ def test_each_named_exception_has_its_root(name, root):
 
 
 def test_cosim_interrupted_is_still_a_keyboard_interrupt_and_a_cosim_error():
-    from ipoc_cosim.cosim.errors import CosimError, CosimInterrupted
+    from ipoc_cosim.errors import CosimError, CosimInterrupted
 
     assert issubclass(CosimInterrupted, KeyboardInterrupt) and issubclass(CosimInterrupted, CosimError)
+
+
+def _builtin_raises() -> dict[str, list[str]]:
+    """Python's own exception class → "module:line" of each ``raise <it>`` / ``raise <it>(...)`` in the package
+    (``Exception`` subclasses: ``SystemExit`` in a ``__main__`` is an exit status, not an error)."""
+    import ast
+    import builtins
+
+    from test_imports import MODULES
+
+    found: dict[str, list[str]] = {}
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Raise) and node.exc is not None:
+                target = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+                cls = getattr(builtins, target.id, None) if isinstance(target, ast.Name) else None
+                if isinstance(cls, type) and issubclass(cls, Exception):
+                    found.setdefault(cls.__name__, []).append(f"{name}:{node.lineno}")
+    return found
+
+
+def test_python_exceptions_are_raised_only_where_errors_py_says():
+    from ipoc_cosim.errors import PYTHON_CONTRACT
+
+    raised = _builtin_raises()
+    allowed = {cls.__name__ for cls in PYTHON_CONTRACT}
+    assert {k: v for k, v in raised.items() if k not in allowed} == {}, "raise InputError / RunError instead"
+    assert "TypeError" in raised and "KeyError" in raised  # the walk sees them (simulate's unknown keywords)
+    # errors.py's docstring names each exception of the contract, and docs/errors.md too
+    import ipoc_cosim.errors as errors
+    from test_imports import ROOT
+
+    doc = (ROOT / "docs" / "errors.md").read_text(encoding="utf-8")
+    assert all(f"``{n}``" in errors.__doc__ and f"`{n}`" in doc for n in allowed), allowed

@@ -6,9 +6,8 @@ import json
 
 import pytest
 
-from ipoc_cosim.cosim.errors import SystemSpecError
+from ipoc_cosim.errors import InputError, SystemSpecError
 from ipoc_cosim.cosim.state_file import FORMAT, read_states, write_states
-from ipoc_cosim.errors import InputError
 from ipoc_cosim.fmu.build import build_all, fmi_versions
 from ipoc_cosim.fmu.interface import K_NAMES, Q_NAMES, controller_interface_from_values
 from ipoc_cosim.fmu.model_description3 import array_groups, fmi3_sizes

@@ -12,7 +12,7 @@ import pytest
 
 from ipoc_cosim.design import Design
 from ipoc_cosim.fmu.build import build_all
-from ipoc_cosim.fmu.errors import FmuBuildError
+from ipoc_cosim.errors import FmuBuildError
 from ipoc_cosim.fmu.interface import Interface
 from ipoc_cosim.fmu.pythonfmu_backend import build_pythonfmu_fmu
 

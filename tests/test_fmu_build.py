@@ -21,11 +21,11 @@ from ipoc_cosim.design import Design
 from ipoc_cosim.fmu import bundling
 from ipoc_cosim.fmu.build import build_all, build_controller_fmu, build_plant_fmu
 from ipoc_cosim.fmu.bundling import kernel_package, support_module
-from ipoc_cosim.fmu.errors import FmuBuildError
+from ipoc_cosim.errors import FmuBuildError
 from ipoc_cosim.fmu.interface import (BOUND_NAMES, K_NAMES, Q_NAMES, controller_interface, controller_model_name,
                                       plant_interface)
 from ipoc_cosim.fmu.model_description import model_description_xml
-from ipoc_cosim.fmu.pythonfmu_backend import package_version
+from ipoc_cosim.version import package_version
 from ipoc_cosim.fmu.validate import fmutool_check, validate_fmu
 from ipoc_cosim.paper import PAPER
 from ipoc_cosim.params import Params

@@ -150,7 +150,7 @@ def test_the_import_graph_sees_lazy_and_relative_imports():
 
 
 def test_the_import_graph_sees_type_checking_and_string_imports():
-    assert "ipoc_cosim.cosim.recorder" in imports_of("ipoc_cosim.cosim.errors")   # under TYPE_CHECKING
+    assert "ipoc_cosim.design" in imports_of("ipoc_cosim.fmu.interface")         # under TYPE_CHECKING
     assert "ipoc_cosim.fmu.native" in imports_of("ipoc_cosim.fmu.build")          # import_module(".native", ...)
     assert "ipoc_cosim.cosim.master" in imports_of("ipoc_cosim.cosim")            # f".{module}" over _EXPORTS
     assert "ipoc_cosim.sweep.runner" in imports_of("ipoc_cosim.sweep")

@@ -17,7 +17,7 @@ pytest.importorskip("libcosimpy")
 
 from ipoc_cosim import reference  # noqa: E402
 from ipoc_cosim.cosim import CosimResult, Instance, System, simulate  # noqa: E402
-from ipoc_cosim.cosim.errors import SystemSpecError  # noqa: E402
+from ipoc_cosim.errors import SystemSpecError  # noqa: E402
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters  # noqa: E402
 from ipoc_cosim.interop import libcosim  # noqa: E402
 from ipoc_cosim.paper import PAPER  # noqa: E402

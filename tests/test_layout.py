@@ -1,6 +1,7 @@
-"""The package's layout rules, checked on the source: no two modules share a name, the kernels import
-nothing from the package, one CLI module per command, and the paper's case, the closed-loop wiring and the
-main job each in its own module with nothing re-exported from the others."""
+"""The package's layout rules, checked on the source: no two modules and no two public classes share a name,
+every public module says what it exports (``__all__``), the kernels import nothing from the package, one CLI
+module per command, the paper's case, the closed-loop wiring and the main job each in its own module with
+nothing re-exported from the others, and the small facts (the algorithm names) stated once."""
 from __future__ import annotations
 
 import ast
@@ -9,12 +10,8 @@ from collections import defaultdict
 
 import pytest
 
-from test_imports import MODULES, PACKAGE, imports_of
+from test_imports import IMPORTABLE, MODULES, PACKAGE, imports_of
 
-#: Module names more than one subpackage uses on purpose, and why.
-SHARED_ON_PURPOSE = {
-    "errors": "each layer's exceptions (ipoc_cosim.errors holds the two roots every other one derives from)",
-}
 KERNELS = ("ipoc_cosim.plant", "ipoc_cosim.memberships", "ipoc_cosim.pdc")
 
 
@@ -28,18 +25,75 @@ def _names() -> dict[str, list[str]]:
     return found
 
 
+def _shared(found: dict[str, list[str]]) -> dict[str, list[str]]:
+    return {leaf: sorted(where) for leaf, where in found.items() if len(where) > 1}
+
+
 def test_no_two_modules_share_a_name():
-    shared = {leaf: sorted(mods) for leaf, mods in _names().items() if len(mods) > 1}
-    unexplained = {leaf: mods for leaf, mods in shared.items() if leaf not in SHARED_ON_PURPOSE}
-    assert unexplained == {}, f"modules sharing a name: {unexplained}"
-    stale = sorted(set(SHARED_ON_PURPOSE) - set(shared))
-    assert stale == [], f"no longer shared, drop from SHARED_ON_PURPOSE: {stale}"
+    assert _shared(_names()) == {}, "modules sharing a name"
 
 
 def test_the_name_check_sees_packages_and_modules():
     names = _names()
     assert names["ssp"] == ["ipoc_cosim.ssp"] and names["fmu"] == ["ipoc_cosim.fmu"]
-    assert sorted(names["errors"]) == ["ipoc_cosim.cosim.errors", "ipoc_cosim.errors", "ipoc_cosim.fmu.errors"]
+    assert names["pythonfmu"] == ["ipoc_cosim._compat.pythonfmu"] and names["errors"] == ["ipoc_cosim.errors"]
+    assert _shared({"a": ["x.a", "y.a"], "b": ["x.b"]}) == {"a": ["x.a", "y.a"]}  # the check can fail
+
+
+def _classes() -> dict[str, list[str]]:
+    """Public class name → the modules that define one (at their top level) by that name."""
+    found: dict[str, list[str]] = defaultdict(list)
+    for name, path in MODULES.items():
+        for node in ast.parse(path.read_text(encoding="utf-8")).body:
+            if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
+                found[node.name].append(name)
+    return found
+
+
+def test_no_two_public_classes_share_a_name():
+    classes = _classes()
+    assert _shared(classes) == {}, "public classes sharing a name"
+    # the two variable classes, the two interfaces: one declared (what we build), one read (what the master sees)
+    assert classes["Variable"] == ["ipoc_cosim.fmu.interface"] and classes["Interface"] == ["ipoc_cosim.fmu.interface"]
+    assert classes["ModelVariable"] == classes["FmuDescription"] == ["ipoc_cosim.cosim.binding"]
+
+
+def _public_modules() -> list[str]:
+    """Every module and package no part of whose name starts with an underscore (``__init__`` aside)."""
+    return [n for n in IMPORTABLE if not any(part.startswith("_") for part in n.split("."))]
+
+
+def test_every_public_module_has_an_all_of_names_it_holds():
+    missing, unknown = [], {}
+    for name in _public_modules():
+        module = importlib.import_module(name)
+        if not isinstance(getattr(module, "__all__", None), (list, tuple)):
+            missing.append(name)
+            continue
+        absent = [n for n in module.__all__ if not hasattr(module, n)]
+        if absent or len(set(module.__all__)) != len(module.__all__):
+            unknown[name] = absent or ["(a name twice)"]
+    assert missing == [], "modules without __all__"
+    assert unknown == {}, "__all__ names that the module lacks"
+    assert {"ipoc_cosim", "ipoc_cosim.cosim.master", "ipoc_cosim.plant"} <= set(_public_modules())
+    assert not {"ipoc_cosim._compat.pythonfmu", "ipoc_cosim.cli._args"} & set(_public_modules())
+
+
+def test_the_algorithm_names_are_stated_once():
+    # the master's names are the home; the design core's reference, which may not import the master, names
+    # its two semantics by the same names (the tuple below is the only other one)
+    from ipoc_cosim.cosim.system import ALGORITHMS, DEFAULT_ALGORITHM
+    from ipoc_cosim.reference import SEMANTICS
+
+    assert SEMANTICS == ALGORITHMS and DEFAULT_ALGORITHM in ALGORITHMS
+    both, found = set(ALGORITHMS), []
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.Tuple, ast.List, ast.Set, ast.Dict)):
+                values = {getattr(e, "value", None) for e in (node.keys if isinstance(node, ast.Dict) else node.elts)}
+                if both <= values:
+                    found.append(name)
+    assert sorted(found) == ["ipoc_cosim.cosim.system", "ipoc_cosim.reference"]
 
 
 @pytest.mark.parametrize("kernel", KERNELS)

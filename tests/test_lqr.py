@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.signal import place_poles  # noqa: F401  (scipy present)
 
-from ipoc_cosim.lqr import linearisation, lqr
+from ipoc_cosim.lqr import linearisation, lqr_design
 from ipoc_cosim.plant import rhs
 
 
@@ -16,7 +16,7 @@ def test_linearisation_matches_finite_differences(model):
 
 
 def test_lqr_is_stabilising_and_same_in_all_rules(model):
-    d = lqr(model)
+    d = lqr_design(model)
     A, B = linearisation(model.params)
     assert np.all(np.linalg.eigvals(A - B @ d.K[:1]).real < 0)
     assert np.all(d.K == d.K[0]) and d.certificate.ok
@@ -24,6 +24,6 @@ def test_lqr_is_stabilising_and_same_in_all_rules(model):
 
 def test_bad_weights(model):
     with pytest.raises(ValueError, match="q must"):
-        lqr(model, q=(1, 1, 0, 1))
+        lqr_design(model, q=(1, 1, 0, 1))
     with pytest.raises(ValueError, match="r must"):
-        lqr(model, r=-1)
+        lqr_design(model, r=-1)

@@ -21,13 +21,14 @@ def _fresh(code: str) -> str:
 
 def test_every_public_name_resolves_to_what_its_module_defines():
     import ipoc_cosim.lmi
-    import ipoc_cosim.lqr
+    import ipoc_cosim.lqr  # the module does not shadow a public name: none is called lqr
 
     assert len(ipoc_cosim.__all__) == len(set(ipoc_cosim.__all__))
     for name in ipoc_cosim.__all__:
         assert getattr(ipoc_cosim, name) is not None, name
     assert ipoc_cosim.theorem2 is ipoc_cosim.lmi.theorem2
-    assert ipoc_cosim.lqr is sys.modules["ipoc_cosim.lqr"].lqr      # the function, not the module
+    assert ipoc_cosim.lqr_design is sys.modules["ipoc_cosim.lqr"].lqr_design
+    assert ipoc_cosim.run_paper is sys.modules["ipoc_cosim.experiment"].run_paper
     assert issubclass(ipoc_cosim.InputError, ValueError) and issubclass(ipoc_cosim.RunError, RuntimeError)
     assert set(ipoc_cosim.__all__) <= set(dir(ipoc_cosim))
 
@@ -57,7 +58,8 @@ def test_using_a_name_imports_only_what_it_needs():
     assert loaded == []
 
 
-def test_a_submodule_import_does_not_rebind_a_public_name():
-    # importing the submodule ipoc_cosim.lqr would set the package attribute "lqr" to the module
-    out = _fresh("import ipoc_cosim.lqr, ipoc_cosim, inspect; print(inspect.isfunction(ipoc_cosim.lqr))")
-    assert out.strip() == "True"
+def test_no_public_name_is_also_a_submodule():
+    # importing a submodule binds its name in the package: a public name of the same name would then be the
+    # function or the module depending on import order
+    submodules = {p.stem for p in (ROOT / "ipoc_cosim").iterdir() if p.suffix == ".py" or (p / "__init__.py").is_file()}
+    assert set(ipoc_cosim.__all__) & submodules == set()

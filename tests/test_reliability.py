@@ -310,16 +310,16 @@ def test_assess_status_on_the_api(built_fmus):
 # ---- 10 (master side), 14: what can be set, memory, sub-steps ------------------------------------------
 
 def test_wiring_refuses_a_constant_with_causality_and_settable():
-    from ipoc_cosim.cosim.binding import ModelInterface, Variable
-    from ipoc_cosim.cosim.errors import SystemSpecError
+    from ipoc_cosim.cosim.binding import FmuDescription, ModelVariable
+    from ipoc_cosim.errors import SystemSpecError
     from ipoc_cosim.cosim.wiring import Wiring
 
-    iface = ModelInterface("Pdc", "Pdc", "{g}", "t", {
-        "x": Variable("x", 0, "R", "input", "continuous", None),
-        "u": Variable("u", 1, "R", "output", "continuous", None),
-        "m0": Variable("m0", 2, "R", "parameter", "fixed", "exact"),
-        "alpha": Variable("alpha", 3, "R", "local", "constant", "exact"),
-        "region": Variable("region", 4, "B", "output", "constant", "exact"),
+    iface = FmuDescription("Pdc", "Pdc", "{g}", "t", {
+        "x": ModelVariable("x", 0, "R", "input", "continuous", None),
+        "u": ModelVariable("u", 1, "R", "output", "continuous", None),
+        "m0": ModelVariable("m0", 2, "R", "parameter", "fixed", "exact"),
+        "alpha": ModelVariable("alpha", 3, "R", "local", "constant", "exact"),
+        "region": ModelVariable("region", 4, "B", "output", "constant", "exact"),
     }, ["u", "region"], ["x"])
     w = Wiring(["controller"], [iface], [])
     assert set(w.resolve_parameters(0, {"m0": 2.0})) == {"m0"}
@@ -330,7 +330,7 @@ def test_wiring_refuses_a_constant_with_causality_and_settable():
 
 
 def test_memory_estimate_refuses_with_the_number():
-    from ipoc_cosim.cosim.errors import SystemSpecError
+    from ipoc_cosim.errors import SystemSpecError
     from ipoc_cosim.cosim.master import check_memory
 
     assert check_memory(1000, 80, "run", limit=10**9) == 80_000

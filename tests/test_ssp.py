@@ -12,8 +12,7 @@ from lxml import etree
 
 from ipoc_cosim import cli
 from ipoc_cosim.cosim import Master, System, simulate
-from ipoc_cosim.errors import InputError
-from ipoc_cosim.cosim.errors import SystemSpecError
+from ipoc_cosim.errors import InputError, SystemSpecError
 from ipoc_cosim.closed_loop import closed_loop_system, x0_parameters
 from ipoc_cosim.cli.cmd_export_ssp import add_parser
 from ipoc_cosim.paper import PAPER

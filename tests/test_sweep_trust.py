@@ -184,6 +184,17 @@ def test_a_batch_failing_on_an_import_hands_its_worker_back():
                    "'no_such_module_on_this_worker')")
 
 
+
+@pytest.mark.parametrize("exc", [ModuleNotFoundError("No module named 'x'"), RuntimeError("a\n\n b "), KeyError(),
+                                 ValueError("")])
+def test_the_probe_writes_an_error_as_errors_one_line_does(exc):
+    # probe.py runs where ipoc_cosim cannot be imported, so it keeps its own copy of one_line(typed=True)
+    from ipoc_cosim.errors import one_line
+
+    assert probe._one_line(exc) == one_line(exc, typed=True)
+    assert one_line(RuntimeError("a\n\n b "), typed=True) == "RuntimeError: a | b"
+    assert one_line(ValueError(""), typed=True) == "ValueError"
+
 # ---- client memory ------------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_the_store_keeps_rows_as_columns(tmp_path):

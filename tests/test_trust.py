@@ -27,8 +27,7 @@ from ipoc_cosim import archives
 from ipoc_cosim.atomic import atomic_write, check_spares_inputs
 from ipoc_cosim.cli import main
 from ipoc_cosim.closed_loop import closed_loop_system
-from ipoc_cosim.cosim.errors import SystemSpecError
-from ipoc_cosim.errors import InputError, RunError
+from ipoc_cosim.errors import InputError, RunError, SystemSpecError
 from ipoc_cosim.fmu.bundling import guid_of_archive, write_zip
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus

@@ -177,11 +177,11 @@ def _relax_hint(args: argparse.Namespace, lam: float | None) -> str:
 
 def _solve(args: argparse.Namespace, model: Any, x0: Any, lam: float | None, solver: str) -> Any:
     from .. import lmi
-    from ..lqr import lqr
+    from ..lqr import lqr_design
     from ..paper import ALPHA
 
     if args.theorem == "lqr":
-        return lqr(model)
+        return lqr_design(model)
     if args.theorem == "1":
         return lmi.theorem1(model, solver=solver)
     if args.lyapunov is not None or args.robust is not None or args.objective is not None:

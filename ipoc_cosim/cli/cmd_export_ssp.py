@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import check_output_dir, check_output_file
+from ..cosim.system import ALGORITHMS, DEFAULT_ALGORITHM
 from ._args import add_set_arg, add_system_args, assignments, number, resolve_system, spare_inputs
 
 __all__ = ["add_parser", "cmd_export_ssp"]
@@ -23,7 +24,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--osp-dir", help="also write OspSystemStructure.xml and the FMUs into this folder")
     p.add_argument("--step", type=number, help="communication step (s); default: the system's, else 1e-3")
     p.add_argument("--stop", type=number, help="stop time (s); default: the system's, else 20")
-    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"),
+    p.add_argument("--algorithm", choices=ALGORITHMS,
                    help="master algorithm recorded in the annotation; default: the system's, else gauss-seidel")
     add_system_args(p)
     add_set_arg(p, "start value written to the instance's .ssv parameter set: a number (pi allowed), true/false "
@@ -48,7 +49,7 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     system = resolve_system(args.files, "export-ssp", allow_outside=args.allow_outside)
     step = args.step if args.step is not None else (system.step or 1e-3)
     stop = args.stop if args.stop is not None else (system.stop_time or 20.0)
-    algorithm = args.algorithm or system.algorithm or "gauss-seidel"
+    algorithm = args.algorithm or system.algorithm or DEFAULT_ALGORITHM
     out = export_ssp(system, args.out, step=step, stop_time=stop, algorithm=algorithm, parameters=sets or None,
                      name=args.name)
     inames = ", ".join(i.name for i in system.instances)

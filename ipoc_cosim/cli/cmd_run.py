@@ -6,6 +6,7 @@ import sys
 from typing import Any
 
 from ..atomic import check_output_dir
+from ..cosim.system import ALGORITHMS, DEFAULT_ALGORITHM
 from ._args import EXIT_DIVERGED, add_plant_args, number, params
 
 __all__ = ["add_parser", "cmd_run"]
@@ -17,7 +18,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     r.add_argument("--out", "-o", default="results", help="output folder (default results)")
     r.add_argument("--stop", type=number, default=20.0, help="horizon (s), default 20")
     r.add_argument("--step", type=number, default=1e-3, help="communication step (s), default 1e-3")
-    r.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    r.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM)
     r.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="FMI version of the native FMUs co-simulated beside the pythonfmu ones: 2 (default) or 3 "
                         "(fmu/native/fmi3/)")

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..atomic import check_output_file
+from ..cosim.system import ALGORITHMS, DEFAULT_ALGORITHM
 from ._args import (EXIT_DIVERGED, UsageError, add_set_arg, add_system_args, assignments, floats, names, number,
                     resolve_system, spare_inputs)
 
@@ -18,7 +19,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``simulate`` to the CLI's sub-parsers."""
     s = sub.add_parser("simulate", help="co-simulate plant + controller FMUs, or a system file")
     s.add_argument("files", nargs="+", help="PLANT.fmu CONTROLLER.fmu, or SYSTEM.json / SYSTEM.ssp / SYSTEM.ssd")
-    s.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"))
+    s.add_argument("--algorithm", choices=ALGORITHMS)
     s.add_argument("--step", type=number, help="communication step (s), default 1e-3")
     s.add_argument("--stop", type=number, help="stop time (s), default 20")
     s.add_argument("--start", type=number, help="start time (s), default the system's, else 0")
@@ -85,7 +86,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from ..cosim.state_file import read_states
 
         start = read_states(args.load_state).time
-    algorithm = args.algorithm or system.algorithm or "gauss-seidel"
+    algorithm = args.algorithm or system.algorithm or DEFAULT_ALGORITHM
     h_max = _plant_h_max(system, sets)
     if h_max is not None:
         check_substeps(step, h_max, f"{PLANT}.h_max")

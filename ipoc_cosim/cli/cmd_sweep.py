@@ -14,6 +14,8 @@ from ._args import UsageError, number
 from ..cosim.system import ALGORITHMS
 from ..sweep.spec import BATCHES_PER_WORKER, ENGINES, MAX_AUTO_BATCH
 
+__all__ = ["DEFAULT_AXES", "PAPER_CONTROLLERS", "add_parser", "certified_lines", "cmd_sweep"]
+
 #: Axes of the default grid (the modelling box); with --random an axis not given takes its range without N.
 DEFAULT_AXES: dict[str, str] = {"phi0": "-pi/3:pi/3:15", "dphi0": "-6:6:15", "x_d0": "0", "dx_d0": "0"}
 PAPER_CONTROLLERS = ("theorem1", "theorem2", "lqr")

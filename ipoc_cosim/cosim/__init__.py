@@ -17,14 +17,14 @@ description) loads without the master and fmpy.
 from __future__ import annotations
 
 from .._lazy import lazy_exports
+from ..errors import CosimError, CosimInterrupted, SystemSpecError  # the master's exceptions (a leaf module)
 
 _EXPORTS: dict[str, str] = {
-    **dict.fromkeys(("CosimError", "CosimInterrupted", "SystemSpecError"), "errors"),
     **dict.fromkeys(("Master", "count_steps", "simulate"), "master"),
     **dict.fromkeys(("CosimResult", "atomic_write", "read_csv", "read_npz", "write_csv", "write_npz"), "recorder"),
-    **dict.fromkeys(("ALGORITHMS", "Connection", "Instance", "System"), "system"),
+    **dict.fromkeys(("ALGORITHMS", "Connection", "DEFAULT_ALGORITHM", "Instance", "System"), "system"),
 }
-__all__ = sorted(_EXPORTS)
+__all__ = sorted([*_EXPORTS, "CosimError", "CosimInterrupted", "SystemSpecError"])
 
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

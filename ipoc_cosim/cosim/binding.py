@@ -41,9 +41,12 @@ from fmpy.model_description import (
 )
 
 from ..archives import ArchiveError, check_archive
-from ..errors import RunError
+from ..errors import RunError, SystemSpecError, one_line
+from ..fmu.platforms import fmpy_binary
 from . import pythonfmu_exit
-from .errors import SystemSpecError
+
+__all__ = ["FmiCallFailed", "FmuArchive", "FmuDescription", "KIND_NAMES", "KIND_OF_TYPE", "LOG_KEEP", "ModelVariable",
+           "STATUS_NAMES", "Slave", "open_fmu", "status_name"]
 
 LOG_KEEP = 50
 STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
@@ -88,7 +91,7 @@ def _dispatch_log(env: int | None, instance: bytes | None, status: int, category
     log.append(line)
     sink = _SINKS.get(env)
     if sink is not None:
-        sink(_one_line(f"[{level}] {(instance or b'').decode('utf-8', 'replace')}: {cat + ': ' if cat else ''}{text}"))
+        sink(one_line(f"[{level}] {(instance or b'').decode('utf-8', 'replace')}: {cat + ': ' if cat else ''}{text}"))
 
 
 _LOGGER_FUNC = fmi2CallbackLoggerTYPE(_dispatch_log)
@@ -122,7 +125,7 @@ def _make_callbacks(env_id: int) -> fmi2CallbackFunctions:
 
 
 @dataclass(frozen=True)
-class Variable:
+class ModelVariable:
     """A scalar variable of an FMU: name, value reference, kind (R/I/B/S), causality."""
 
     name: str
@@ -138,7 +141,7 @@ class Variable:
 
 
 @dataclass
-class ModelInterface:
+class FmuDescription:
     """What the master needs from a modelDescription.
 
     Attributes:
@@ -151,20 +154,20 @@ class ModelInterface:
     model_identifier: str
     guid: str
     generation_tool: str
-    variables: dict[str, Variable]
+    variables: dict[str, ModelVariable]
     outputs: list[str]
     inputs: list[str]
     dependencies: dict[str, frozenset[str]] = field(default_factory=dict)
     fmi_version: str = "2.0"
 
     @classmethod
-    def from_model_description(cls, md: ModelDescription) -> ModelInterface:
-        variables: dict[str, Variable] = {}
+    def from_model_description(cls, md: ModelDescription) -> FmuDescription:
+        variables: dict[str, ModelVariable] = {}
         for var in md.modelVariables:
             kind = KIND_OF_TYPE.get(var.type)
             if kind is None or getattr(var, "dimensions", None) or var.causality == "independent":
                 continue  # FMI 3.0 arrays and time are not exchanged
-            variables[var.name] = Variable(
+            variables[var.name] = ModelVariable(
                 var.name, int(var.valueReference), kind, var.causality or "local",
                 var.variability or "continuous", var.initial,
             )
@@ -210,7 +213,7 @@ class FmuArchive:
     label: str
     unzipdir: Path
     model_description: ModelDescription
-    interface: ModelInterface
+    interface: FmuDescription
 
     def remove(self) -> None:
         """Delete the extracted folder."""
@@ -260,7 +263,7 @@ def open_fmu(source: Path | bytes, label: str) -> FmuArchive:
         except BaseException:
             shutil.rmtree(unzipdir, ignore_errors=True)
             raise
-    return FmuArchive(label, unzipdir, md, ModelInterface.from_model_description(md))
+    return FmuArchive(label, unzipdir, md, FmuDescription.from_model_description(md))
 
 
 def _read_description(source: Path | io.BytesIO, where: str) -> ModelDescription:
@@ -280,12 +283,12 @@ def _check_description(md: ModelDescription, names: set[str], where: str) -> Non
         raise SystemSpecError(f"{where}: FMI version {md.fmiVersion} is not supported; only FMI 2.0 and 3.0")
     if md.coSimulation is None:
         raise SystemSpecError(f"{where}: the FMU has no CoSimulation interface (Model Exchange only)")
-    folder = fmpy.platform if md.fmiVersion == "2.0" else fmpy.platform_tuple
-    binary = f"binaries/{folder}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
+    binary = fmpy_binary(md.coSimulation.modelIdentifier, 2 if md.fmiVersion == "2.0" else 3)
     if binary not in names:
         platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
         raise SystemSpecError(
-            f"{where}: no binary for this platform ({folder}); binaries for: {', '.join(platforms) or 'none'}"
+            f"{where}: no binary for this platform ({binary.split('/')[1]}); binaries for: "
+            f"{', '.join(platforms) or 'none'}"
         )
 
 
@@ -476,7 +479,7 @@ class Slave:
         finally:
             self._raw("fmi2FreeFMUstate")(self.component, byref(state))
 
-    def set_value(self, var: Variable, value: Any) -> None:
+    def set_value(self, var: ModelVariable, value: Any) -> None:
         """Set one variable of any kind (not for the hot loop)."""
         vr = (c_uint * 1)(var.vr)
         if var.kind == "R":
@@ -512,7 +515,7 @@ class Slave:
         """The latest log message on one line, or a placeholder."""
         if not self.log:
             return "no FMU log message"
-        return _one_line(self.log[-1])
+        return one_line(self.log[-1])
 
     def failure_message(self) -> str:
         """Why the instance failed, on one line: its latest ERROR/FATAL message that says something.
@@ -524,13 +527,9 @@ class Slave:
         failures = [line for line in reversed(self.log) if line.startswith(_FAILURE_LEVELS)]
         for line in failures:
             if not (_PYTHONFMU_GENERIC in line and line.rstrip().endswith("unknown error")):
-                return _one_line(line)
-        return _one_line(failures[0]) if failures else self.last_message()
-
-
-def _one_line(message: str) -> str:
-    return " | ".join(line.strip() for line in message.splitlines() if line.strip())
+                return one_line(line)
+        return one_line(failures[0]) if failures else self.last_message()
 
 
 def _unset(*_args: Any) -> int:
-    raise RuntimeError("FMU instance is not instantiated")
+    raise RunError("FMU instance is not instantiated")

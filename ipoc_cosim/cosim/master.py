@@ -30,17 +30,19 @@ from typing import Any, Self
 
 from ..atomic import check_output_file, check_spares_inputs
 from ..checks import finite, fits_memory, positive
-from ..errors import RunError
+from ..errors import CosimError, CosimInterrupted, RunError, SystemSpecError
 from ..numbers import show
 from ..progress import Progress
 from ..signals import describe as describe_signal
 from ..signals import sigint_watch
-from .errors import CosimError, CosimInterrupted, SystemSpecError
-from .binding import FmiCallFailed, FmuArchive, Slave, Variable, open_fmu, status_name
+from .binding import FmiCallFailed, FmuArchive, Slave, ModelVariable, open_fmu, status_name
 from .recorder import CosimResult, PathLike, Recorder, drop_stale_partials, write_csv, write_npz
 from .schedule import Op, Schedule, build_schedule
-from .system import Instance, System, check_algorithm, group_parameter_overrides
+from .system import DEFAULT_ALGORITHM, Instance, System, check_algorithm, group_parameter_overrides
 from .wiring import Wiring
+
+__all__ = ["Call", "MAX_STEPS", "MEMORY_FRACTION", "Master", "PARTIAL", "PROGRESS_EVERY", "ParameterOverrides",
+           "check_memory", "check_outputs", "count_steps", "partial_path", "simulate"]
 
 PROGRESS_EVERY = 1000  # macro steps between progress-bar updates
 PARTIAL = ".partial"  # a stopped run's rows go to <stem>.partial<suffix>, never over the requested file
@@ -256,7 +258,7 @@ class Master:
         self.step = _check_step(step if step is not None else system.step)
         start = start_time if start_time is not None else system.start_time
         self.start_time = _check_time(0.0 if start is None else start, "start_time")
-        self.algorithm = check_algorithm(algorithm or system.algorithm or "gauss-seidel")
+        self.algorithm = check_algorithm(algorithm or system.algorithm or DEFAULT_ALGORITHM)
         self.names = [inst.name for inst in system.instances]
         self._archives: dict[str, FmuArchive] = {}
         self._slaves: list[Slave] = []
@@ -439,7 +441,7 @@ class Master:
 
     # -- run helpers ----------------------------------------------------------------
 
-    def _merge_parameters(self, overrides: ParameterOverrides | None) -> list[dict[str, tuple[Variable, Any]]]:
+    def _merge_parameters(self, overrides: ParameterOverrides | None) -> list[dict[str, tuple[ModelVariable, Any]]]:
         merged = [dict(d) for d in self._defaults]
         for inst, values in group_parameter_overrides(self.names, overrides).items():
             i = self._wiring.index(inst)
@@ -634,7 +636,7 @@ class Master:
                                   f"run must start there (start_time / --start {saved.time!r})")
         return saved.check(self.names, [i.guid for i in self.interfaces], f"--load-state {load_state}")
 
-    def _initialize(self, calls: _Calls, plan: _Plan, params: list[dict[str, tuple[Variable, Any]]],
+    def _initialize(self, calls: _Calls, plan: _Plan, params: list[dict[str, tuple[ModelVariable, Any]]],
                     stop: float, restore: list[bytes] | None = None) -> None:
         """setupExperiment, start values, enter init mode, one propagation, exit, (restore saved FMU states,)
         read outputs."""

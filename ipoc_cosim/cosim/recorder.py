@@ -20,6 +20,9 @@ import numpy as np
 from ..atomic import atomic_write
 from ..errors import InputError
 
+__all__ = ["CosimResult", "LOG_SUFFIXES", "PathLike", "Recorder", "drop_stale_partials", "read_csv", "read_npz",
+           "write_csv", "write_npz"]
+
 PathLike = str | os.PathLike
 
 # ----------------------------------------------------------------------------------

@@ -14,8 +14,10 @@ import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from .errors import SystemSpecError
-from .binding import ModelInterface
+from ..errors import SystemSpecError
+from .binding import FmuDescription
+
+__all__ = ["Link", "Node", "Op", "Schedule", "build_schedule"]
 
 
 @dataclass(frozen=True)
@@ -57,7 +59,7 @@ class Schedule:
 Node = tuple[str, int, str]  # ("out" | "in", instance index, variable name)
 
 
-def build_schedule(names: Sequence[str], interfaces: Sequence[ModelInterface], links: Sequence[Link]) -> Schedule:
+def build_schedule(names: Sequence[str], interfaces: Sequence[FmuDescription], links: Sequence[Link]) -> Schedule:
     """Classify feedthrough outputs and order the exchange; raise SystemSpecError on an algebraic loop."""
     connected = [set() for _ in interfaces]
     source: dict[tuple[int, str], Link] = {}
@@ -82,7 +84,7 @@ def build_schedule(names: Sequence[str], interfaces: Sequence[ModelInterface], l
     return Schedule(feedthrough=feedthrough, exchange=exchange)
 
 
-def _node_order(interfaces: Sequence[ModelInterface]) -> dict[Node, int]:
+def _node_order(interfaces: Sequence[FmuDescription]) -> dict[Node, int]:
     """Stable order of nodes: by instance, then modelDescription order of variables."""
     order: dict[Node, int] = {}
     for i, iface in enumerate(interfaces):

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from ..atomic import atomic_write_text
-from .errors import SystemSpecError
+from ..errors import SystemSpecError
 
 __all__ = ["FORMAT", "SavedStates", "write_states", "read_states"]
 
@@ -63,7 +63,7 @@ def read_states(path: "str | os.PathLike[str]") -> SavedStates:
         raise SystemSpecError(f"{where}: not a state file ({exc})") from None
     try:
         if doc["format"] != FORMAT:
-            raise ValueError(f"format {doc['format']!r}, expected {FORMAT!r}")
+            raise SystemSpecError(f"format {doc['format']!r}, expected {FORMAT!r}")
         time = float(doc["time"])
         states = {str(name): (str(entry["guid"]), base64.b64decode(entry["state"], validate=True))
                   for name, entry in doc["instances"].items()}

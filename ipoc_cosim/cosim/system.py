@@ -22,10 +22,15 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import atomic_write_text
-from .errors import SystemSpecError
+from ..errors import SystemSpecError
+
+__all__ = ["ALGORITHMS", "Connection", "DEFAULT_ALGORITHM", "Instance", "ParameterValue", "System", "check_algorithm",
+           "group_parameter_overrides", "iter_parameter_items"]
 
 #: The master's algorithms, by the names every reader (system files, SSP, the sweep, the CLI) accepts.
 ALGORITHMS: tuple[str, ...] = ("gauss-seidel", "jacobi")
+#: The algorithm used when neither the call nor the system names one.
+DEFAULT_ALGORITHM: str = ALGORITHMS[0]
 
 
 def check_algorithm(algorithm: Any, where: str = "", *, error: type[Exception] = SystemSpecError) -> str:

@@ -8,17 +8,19 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .errors import SystemSpecError
-from .binding import ModelInterface, Variable
+from ..errors import SystemSpecError
+from .binding import FmuDescription, ModelVariable
 from .schedule import Link
 from .system import Connection
+
+__all__ = ["Wiring"]
 
 
 def _article(word: str) -> str:
     return "an" if word[:1] in "aeiou" else "a"
 
 
-def _convert_value(var: Variable, value: Any, where: str) -> Any:
+def _convert_value(var: ModelVariable, value: Any, where: str) -> Any:
     """Check a start value against the variable's type; return the value to set."""
     kind = var.kind
     if kind == "R" and isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -38,7 +40,7 @@ class Wiring:
     """Instances (names, interfaces) and their connections, resolved: every connection is output -> input of
     one non-String type; :meth:`resolve_parameters` checks start values. Raises :class:`SystemSpecError`."""
 
-    def __init__(self, names: Sequence[str], interfaces: Sequence[ModelInterface],
+    def __init__(self, names: Sequence[str], interfaces: Sequence[FmuDescription],
                  connections: Sequence[Connection]) -> None:
         self.names = list(names)
         self.interfaces = list(interfaces)
@@ -67,7 +69,7 @@ class Wiring:
             )
         return Link(src, out.name, dst, inp.name, out.kind)
 
-    def variable(self, inst: int, name: str, causality: str, where: str) -> Variable:
+    def variable(self, inst: int, name: str, causality: str, where: str) -> ModelVariable:
         iface = self.interfaces[inst]
         allowed = iface.outputs if causality == "output" else iface.inputs
         full = f"{self.names[inst]}.{name}"
@@ -86,9 +88,9 @@ class Wiring:
                 if (v.causality == "parameter" and v.variability != "constant")
                 or (v.causality == "input" and (inst, v.name) not in self._connected)]
 
-    def resolve_parameters(self, inst: int, values: Mapping[str, Any]) -> dict[str, tuple[Variable, Any]]:
+    def resolve_parameters(self, inst: int, values: Mapping[str, Any]) -> dict[str, tuple[ModelVariable, Any]]:
         iface = self.interfaces[inst]
-        resolved: dict[str, tuple[Variable, Any]] = {}
+        resolved: dict[str, tuple[ModelVariable, Any]] = {}
         settable = self._settable(inst)
         for name, value in values.items():
             where = f"parameter {self.names[inst]}.{name}"

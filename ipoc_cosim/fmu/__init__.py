@@ -3,22 +3,28 @@
 - :mod:`.interface`: the variable tables (plant, controllers), read by everything below;
 - :mod:`.model_description`: modelDescription.xml from an interface;
 - :mod:`.bundling`: reproducible archives, content GUIDs, the shipped ``fmu_src/`` files, the kernels;
-- :mod:`.pythonfmu`: the pythonfmu backend; :mod:`.native`: the C backend (imported only when used);
+- :mod:`.pythonfmu_backend`: the pythonfmu backend; :mod:`.native`: the C backend (imported only when used);
 - :mod:`.validate`: fmpy's validator, the interface checks, fmutool;
 - :mod:`.crosscheck`: the FMI cross-check artefacts;
-- :mod:`.build`: ``build_plant_fmu``, ``build_controller_fmu``, ``build_all`` for a backend.
-"""
-from .build import BACKENDS, NATIVE_SUBDIR, build_all, build_controller_fmu, build_fmu, build_plant_fmu
-from .bundling import content_guid, write_zip
-from .errors import FmuBuildError
-from .interface import (DEFAULT_EXPERIMENT, PLANT_MODEL_NAME, Interface, Unit, Variable, controller_interface,
-                        controller_model_name, plant_interface)
-from .model_description import model_description_xml
-from .validate import fmutool_check, validate_fmu
+- :mod:`.build`: ``build_plant_fmu``, ``build_controller_fmu``, ``build_all`` for a backend;
+- :mod:`.platforms`: the native platforms and where a binary sits in an FMU.
 
-__all__ = [
-    "BACKENDS", "NATIVE_SUBDIR", "DEFAULT_EXPERIMENT", "PLANT_MODEL_NAME", "FmuBuildError", "Interface", "Unit",
-    "Variable", "build_all", "build_controller_fmu", "build_fmu", "build_plant_fmu", "content_guid",
-    "controller_interface", "controller_model_name", "fmutool_check", "model_description_xml", "plant_interface",
-    "validate_fmu", "write_zip",
-]
+Names are imported on first use (PEP 562), so the master can read :mod:`.platforms` without the builder.
+"""
+from __future__ import annotations
+
+from .._lazy import lazy_exports
+from ..errors import FmuBuildError  # the builder's exception (a leaf module)
+
+_EXPORTS: dict[str, str] = {
+    **dict.fromkeys(("BACKENDS", "NATIVE_SUBDIR", "build_all", "build_controller_fmu", "build_fmu",
+                     "build_plant_fmu"), "build"),
+    **dict.fromkeys(("content_guid", "write_zip"), "bundling"),
+    **dict.fromkeys(("DEFAULT_EXPERIMENT", "PLANT_MODEL_NAME", "Interface", "Unit", "Variable",
+                     "controller_interface", "controller_model_name", "plant_interface"), "interface"),
+    "model_description_xml": "model_description",
+    **dict.fromkeys(("fmutool_check", "validate_fmu"), "validate"),
+}
+__all__ = sorted([*_EXPORTS, "FmuBuildError"])
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

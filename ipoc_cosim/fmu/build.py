@@ -19,10 +19,9 @@ from pathlib import Path
 from typing import Iterable, Literal, Mapping, Sequence
 
 from ..design import Design
-from ..errors import InputError
+from ..errors import FmuBuildError, InputError
 from ..paper import PAPER
 from ..params import Params
-from .errors import FmuBuildError
 from .interface import Interface, check_model_name, controller_interface, controller_model_name, plant_interface
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "NATIVE_SUBDIR", "Backend", "build_fmu", "build_plant_fmu",

@@ -21,8 +21,7 @@ from pathlib import Path
 from typing import BinaryIO, Iterable, Mapping
 
 from ..atomic import atomic_write
-from ..errors import InputError
-from .errors import FmuBuildError
+from ..errors import FmuBuildError, InputError
 
 __all__ = ["write_zip", "content_guid", "pythonfmu_guid", "native_guid", "guid_of_archive", "PLACEHOLDER_GUID",
            "ZIP_DATE_TIME", "kernel_package", "support_module", "fmu_source",

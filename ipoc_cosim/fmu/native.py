@@ -26,16 +26,15 @@ import threading
 from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
-from ..errors import InputError
-from .bundling import PLACEHOLDER_GUID as _PLACEHOLDER_GUID
-from .bundling import native_guid, write_zip
+from ..errors import FmuBuildError, InputError
+from ..version import package_version
+from .bundling import PLACEHOLDER_GUID, native_guid, write_zip
 from .documentation import DOCUMENTATION_FILE, documentation_html
 from .response import FIGURE_FILE, response, response_svg
-from .errors import FmuBuildError
 from .interface import BOUND_NAMES, DEFAULT_EXPERIMENT, G_NAMES, K_NAMES, Q_NAMES, ZA_NAMES, ZB_NAMES, Interface, Variable
 from .model_description import model_description_xml
-from .platforms import PLATFORMS, Platform, available_platforms, binary_name, cross_compile, host_platform, \
-    parse_platforms
+from .platforms import PLATFORMS, Platform, available_platforms, binary_name, cross_compile, fmpy_binary, \
+    host_platform, parse_platforms
 
 __all__ = ["NativeBuildError", "build_native_fmu", "native_sources", "config_header", "find_toolchain",
            "plan_platforms", "platforms_line", "SOURCE_FILES", "SOURCE_FILES3", "FMI_HEADERS", "FMI_VERSIONS"]
@@ -355,7 +354,6 @@ def _last_error_line(log: Path) -> str:
 def build_binary(unzipdir: Path, build_dir: Path, model_identifier: str, fmi: int = 2) -> Path:
     """Compile the extracted FMU at ``unzipdir`` (its ``sources/``) with fmpy's CMake project for this machine;
     the binary's path (in ``binaries/<host platform>``, the folder :mod:`.platforms` names)."""
-    import fmpy
     from fmpy.build import build_platform_binary
 
     cmake_dir, _ = find_toolchain()
@@ -368,8 +366,8 @@ def build_binary(unzipdir: Path, build_dir: Path, model_identifier: str, fmi: in
         except subprocess.CalledProcessError as exc:
             raise NativeBuildError(f"building {model_identifier}'s binary failed (cmake exit {exc.returncode}): "
                                    f"{_last_error_line(log)}") from None
-    fmpy_folder = fmpy.platform if fmi == 2 else fmpy.platform_tuple
-    binary = unzipdir / "binaries" / fmpy_folder / (model_identifier + fmpy.sharedLibraryExtension)
+    binary = unzipdir / fmpy_binary(model_identifier, fmi)
+    fmpy_folder = binary.parent.name
     if not binary.is_file():
         raise NativeBuildError(f"building {model_identifier}'s binary produced no {binary.name}: "
                                f"{_last_error_line(log)}")
@@ -418,20 +416,14 @@ def _build_binaries(unzipdir: Path, tmp: Path, model_identifier: str,
             try:
                 binary = cross_compile(p, unzipdir, SOURCE_FILES3 if fmi == 3 else SOURCE_FILES, model_identifier,
                                        tmp / f"build-{p.name}.log", fmi)
-            except RuntimeError as exc:
+            except FmuBuildError as exc:
                 raise NativeBuildError(str(exc)) from None
         out[binary.relative_to(unzipdir).as_posix()] = binary.read_bytes()
     return out
 
 
 def _generation_tool() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        v = version("ipoc-cosim")
-    except PackageNotFoundError:
-        v = "unknown"
-    return f"ipoc_cosim {v} (native C99 backend)"
+    return f"ipoc_cosim {package_version()} (native C99 backend)"
 
 
 def _model_description(interface: Interface, guid: str, default_experiment: tuple[float, float, float],
@@ -468,8 +460,8 @@ def build_native_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *
         find_toolchain()  # fail early, before any work
     default_experiment = tuple(float(v) for v in default_experiment)  # type: ignore[assignment]
     # The GUID hashes what the binary is built from: the sources (with a placeholder GUID) and the description.
-    draft = native_sources(interface, _PLACEHOLDER_GUID, fmi)
-    guid = native_guid(_model_description(interface, _PLACEHOLDER_GUID, default_experiment, fmi), draft)
+    draft = native_sources(interface, PLACEHOLDER_GUID, fmi)
+    guid = native_guid(_model_description(interface, PLACEHOLDER_GUID, default_experiment, fmi), draft)
     files = {f"sources/{name}": data for name, data in native_sources(interface, guid, fmi).items()}
     files["modelDescription.xml"] = _model_description(interface, guid, default_experiment, fmi)
 

@@ -26,10 +26,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
-from ..errors import InputError
+from ..errors import FmuBuildError, InputError
 
 __all__ = ["Platform", "PLATFORMS", "PLATFORM_NAMES", "host_platform", "parse_platforms", "available_platforms",
-           "cross_compile", "binary_name", "runner"]
+           "cross_compile", "binary_name", "fmpy_binary", "runner"]
 
 
 @dataclass(frozen=True)
@@ -120,13 +120,22 @@ def binary_name(p: Platform, model_identifier: str, fmi: int = 2) -> str:
     return f"binaries/{p.folder(fmi)}/{model_identifier}{p.extension}"
 
 
+def fmpy_binary(model_identifier: str, fmi: int = 2) -> str:
+    """The archive path of the shared library fmpy loads on this machine, e.g. ``binaries/linux64/IpocPlant.so``
+    (FMI 3.0: ``binaries/x86_64-linux/IpocPlant.so``): fmpy's folder, which on ARM Linux is ``linux64`` for
+    FMI 2.0 (FMI 2.0 names no ARM platform), not :func:`host_platform`'s."""
+    from fmpy import platform, platform_tuple, sharedLibraryExtension
+
+    return f"binaries/{platform_tuple if fmi == 3 else platform}/{model_identifier}{sharedLibraryExtension}"
+
+
 def cross_compile(p: Platform, unzipdir: Path, sources: Sequence[str], model_identifier: str,
                   log: Path, fmi: int = 2) -> Path:
     """Compile ``unzipdir/sources/<sources>`` with ``p``'s cross compiler into ``unzipdir/binary_name(...)``;
-    the compiler's output goes to ``log``. Raises RuntimeError (one line) if the compiler is missing or fails."""
+    the compiler's output goes to ``log``. Raises FmuBuildError (one line) if the compiler is missing or fails."""
     cc = _compiler(p)
     if cc is None:
-        raise RuntimeError(f"cannot build for {p.describe_missing()}")
+        raise FmuBuildError(f"cannot build for {p.describe_missing()}")
     out = unzipdir / binary_name(p, model_identifier, fmi)
     out.parent.mkdir(parents=True, exist_ok=True)
     # the flags of fmpy's CMake Release build (-O3 -DNDEBUG), C99 without GNU extensions (no FMA contraction);
@@ -140,7 +149,7 @@ def cross_compile(p: Platform, unzipdir: Path, sources: Sequence[str], model_ide
                               env={**os.environ, "LC_ALL": "C"})
     if proc.returncode != 0 or not out.is_file():
         lines = [ln for ln in log.read_text(errors="replace").splitlines() if "error" in ln.lower()]
-        raise RuntimeError(f"{p.compiler} failed building {model_identifier} for {p.name}: "
+        raise FmuBuildError(f"{p.compiler} failed building {model_identifier} for {p.name}: "
                            f"{(lines or ['exit ' + str(proc.returncode)])[0][:300]}")
     return out
 

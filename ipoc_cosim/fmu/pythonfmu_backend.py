@@ -29,11 +29,12 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from .bundling import PLACEHOLDER_GUID, fmu_source, kernel_package, pythonfmu_guid, support_module, write_zip
-from .errors import FmuBuildError
+from ..errors import FmuBuildError
 from .interface import DEFAULT_EXPERIMENT, Interface
 from .model_description import model_description_xml
+from ..version import package_version
 
-__all__ = ["build_pythonfmu_fmu", "render_slave", "package_version", "TEMPLATES", "PLACEHOLDER_GUID"]
+__all__ = ["TEMPLATES", "build_pythonfmu_fmu", "render_slave"]
 
 #: Interface kind -> (template file in fmu_src/python/, the class name it declares).
 TEMPLATES: Mapping[str, tuple[str, str]] = {"plant": ("ipoc_plant_fmu.py", "IpocPlant"),
@@ -44,15 +45,6 @@ _CONFIG_BLOCK = re.compile(r"^# --- build-time configuration.*?^# --- end of bui
 _BUILD_LOCK = threading.RLock()
 
 log = logging.getLogger(__name__)
-
-
-def package_version() -> str:
-    """ipoc-cosim's installed version (the modelDescription's ``version``)."""
-    try:
-        from importlib.metadata import version
-        return version("ipoc-cosim")
-    except Exception:  # not installed: the source tree's version
-        return "0.1.0"
 
 
 def _table(interface: Interface) -> list[list[Any]]:

@@ -9,8 +9,7 @@ from typing import Any
 from .._compat import libcosimpy
 from .._compat.libcosimpy import last_error, libcosimc
 from ..checks import finite, positive
-from ..cosim.errors import SystemSpecError
-from ..errors import RunError
+from ..errors import RunError, SystemSpecError
 
 __all__ = ["BOOLEAN", "CONSTANT", "INPUT", "INTEGER", "NS_PER_S", "OUTPUT", "PARAMETER", "REAL", "STRING",
            "CosimVar", "LibcosimError", "LibcosimRun", "ns_step", "ns_time", "set_log_level"]

@@ -15,7 +15,7 @@ import numpy as np
 from .._compat import libcosimpy
 from .._compat.libcosimpy import last_error, libcosimc
 from ..cosim import CosimResult
-from ..cosim.errors import SystemSpecError
+from ..errors import SystemSpecError
 from .libcosim_execution import (BOOLEAN, INPUT, INTEGER, NS_PER_S, OUTPUT, REAL, CosimVar, LibcosimError,
                                  LibcosimRun)
 

@@ -11,7 +11,7 @@ from typing import Any
 
 from .._compat.libcosimpy import last_error, libcosimc
 from ..cosim import CosimResult, System, count_steps
-from ..cosim.errors import SystemSpecError
+from ..errors import SystemSpecError
 from ..cosim.system import group_parameter_overrides
 from .libcosim_execution import (BOOLEAN, CONSTANT, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, STRING, CosimVar,
                                  LibcosimError, LibcosimRun, ns_step, ns_time, set_log_level)

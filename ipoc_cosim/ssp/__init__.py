@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..cosim.errors import SystemSpecError
+from ..errors import SystemSpecError
 from ..cosim.system import System
 from .osp import OSP_FILE, export_osp, osp_schema, validate_osp
 from .read import read_ssp
@@ -34,7 +34,7 @@ def load_system(path: str | os.PathLike[str], *, allow_outside: bool = False) ->
     connections, parameter bindings, DefaultExperiment, step/algorithm annotation).
 
     ``allow_outside``: an SSP may name components outside its package (:func:`read_ssp`). Raises
-    :class:`~ipoc_cosim.cosim.errors.SystemSpecError` (an input error) for a missing file, an unknown kind or
+    :class:`~ipoc_cosim.errors.SystemSpecError` (an input error) for a missing file, an unknown kind or
     unreadable content.
     """
     path = Path(path)

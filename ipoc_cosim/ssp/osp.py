@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import atomic_write
-from ..cosim.errors import SystemSpecError
+from ..errors import SystemSpecError
+from ..cosim.system import DEFAULT_ALGORITHM
 from .schema import validate_xml
 from .write import (ParameterOverrides, check_experiment, export_members, resolve_system, spare_fmus, type_tag,
                     xml_value)
@@ -60,7 +61,7 @@ def export_osp(system_or_fmus: Any, directory: "str | os.PathLike[str]", *, step
     system = resolve_system(system_or_fmus)
     step_, stop, start, alg = check_experiment(
         step if step is not None else system.step, stop_time if stop_time is not None else system.stop_time,
-        start_time if start_time is not None else system.start_time, algorithm or system.algorithm or "gauss-seidel")
+        start_time if start_time is not None else system.start_time, algorithm or system.algorithm or DEFAULT_ALGORITHM)
     spare_fmus(system, [(Path(directory) / OSP_FILE, "directory")])
     members = export_members(system, parameters)
     N = OSP_CONFIG_NAMESPACE

@@ -36,7 +36,7 @@ from urllib.parse import unquote, urlparse
 
 from ..archives import ArchiveError, check_archive
 from ..atomic import atomic_write
-from ..cosim.errors import SystemSpecError
+from ..errors import SystemSpecError
 from ..cosim.system import Connection, Instance, ParameterValue, System, check_algorithm
 from .schema import (FMU_MIME, MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE,
                      PARAMETER_SET_MIME, SSD_NAME, validate_ssd, validate_ssv)

@@ -34,11 +34,10 @@ from typing import Any
 
 from ..atomic import atomic_write, check_spares_inputs
 from ..checks import finite, positive
-from ..errors import InputError
-from ..cosim.errors import SystemSpecError
-from ..cosim.binding import ModelInterface
+from ..errors import InputError, SystemSpecError
+from ..cosim.binding import FmuDescription
 from ..cosim.schedule import build_schedule
-from ..cosim.system import Instance, ParameterValue, System, check_algorithm, group_parameter_overrides
+from ..cosim.system import DEFAULT_ALGORITHM, Instance, ParameterValue, System, check_algorithm, group_parameter_overrides
 from ..cosim.wiring import Wiring
 from .schema import (MASTER_ANNOTATION, MASTER_NAMESPACE, NS, OSP_ANNOTATION, OSP_NAMESPACE, SSD_NAME, validate_ssd,
                      validate_ssv)
@@ -132,7 +131,7 @@ def export_members(system: System, parameters: ParameterOverrides | None) -> lis
         used[file_name] = data
         found.append((inst, data, file_name, md))
     # the master's own checks (a Master builds the same Wiring), so an export refuses what simulate refuses
-    interfaces = [ModelInterface.from_model_description(md) for *_, md in found]
+    interfaces = [FmuDescription.from_model_description(md) for *_, md in found]
     wiring = Wiring([inst.name for inst in system.instances], interfaces, system.connections)
     # ... and the master's exchange order: an algebraic loop, which simulate refuses, is refused before writing
     build_schedule([inst.name for inst in system.instances], interfaces, wiring.links)
@@ -291,7 +290,7 @@ def export_ssp(system_or_fmus: Any, path: "str | os.PathLike[str]", *, step: flo
     system = resolve_system(system_or_fmus)
     step_, stop, start, alg = check_experiment(
         step if step is not None else system.step, stop_time if stop_time is not None else system.stop_time,
-        start_time if start_time is not None else system.start_time, algorithm or system.algorithm or "gauss-seidel")
+        start_time if start_time is not None else system.start_time, algorithm or system.algorithm or DEFAULT_ALGORITHM)
     path = Path(path)
     spare_fmus(system, [(path, "path")])
     members = export_members(system, parameters)

@@ -35,6 +35,8 @@ from ..errors import InputError
 from ..plant import substeps
 from .spec import AXES, SweepSettings
 
+__all__ = ["PHI_DIVERGED", "simulate"]
+
 #: |phi| above this (rad): diverged (as :data:`ipoc_cosim.sweep.evaluate.PHI_DIVERGED`).
 PHI_DIVERGED = math.pi / 2
 _SINC_SMALL = 1e-4

@@ -26,6 +26,9 @@ from ..checks import positive_int
 from ..errors import InputError, RunError
 from ..signals import sigint_ignored
 
+__all__ = ["DEFAULT_TIMEOUT", "SPAWN_WAIT", "WORKER_SETUP", "connect", "dashboard_line", "default_workers",
+           "describe_target", "local_cluster", "scheduler_target"]
+
 #: The Dask preload (module name) that makes the local cluster's worker processes ignore SIGINT.
 WORKER_SETUP = "ipoc_cosim.sweep.worker_setup"
 #: Default longest wait (s) for the workers of an existing scheduler (the connection: dask's

@@ -60,6 +60,10 @@ from ..params import STATE_NAMES, Params
 from .._compat import pythonfmu as pythonfmu_compat
 from .spec import AXES, STATUSES, SweepSettings  # noqa: F401 — STATUSES re-exported here
 
+__all__ = ["Job", "MESSAGE_MAX", "PHI_DIVERGED", "PointError", "cache_size", "cached_master", "classify",
+           "clear_cache", "describe", "error_row", "evaluate_fmu", "evaluate_reference", "fmu_key", "leased_master",
+           "lyapunov_v0", "run_batch", "run_payload"]
+
 #: |phi| above this (rad) at any communication point: diverged.
 PHI_DIVERGED = math.pi / 2
 #: Longest message stored per point (characters).

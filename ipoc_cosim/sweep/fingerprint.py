@@ -22,6 +22,8 @@ from pathlib import Path
 
 from ..version import package_version
 
+__all__ = ["SOURCE_DIRS", "SUFFIXES", "code_fingerprint", "code_hash", "source_files"]
+
 #: Folders (relative to ``ipoc_cosim/``) whose files enter the fingerprint under a label: the package
 #: itself, and the FMU sources, beside it in a source tree (``../fmu_src``) or inside it in a wheel.
 SOURCE_DIRS: tuple[tuple[str, str], ...] = ((".", "ipoc_cosim"), ("../fmu_src", "fmu_src"), ("_fmu_src", "fmu_src"))

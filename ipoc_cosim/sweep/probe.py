@@ -25,14 +25,19 @@ from __future__ import annotations
 import sys
 from typing import Any
 
+__all__ = ["PACKAGES", "check_worker", "environment", "environment_problem", "importable", "run_task",
+           "stranded_keys"]
+
 #: Packages a point needs on a worker (what :mod:`ipoc_cosim.sweep.evaluate` imports, directly or through
 #: the co-simulation master, and what a pythonfmu FMU imports when it loads), by import name.
 PACKAGES: tuple[str, ...] = ("numpy", "scipy", "fmpy", "pythonfmu", "cloudpickle")
 
 
 def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-    return f"{type(exc).__name__}{': ' + text if text else ''}"
+    """``ipoc_cosim.errors.one_line(exc, typed=True)``, written here because this module runs where ipoc_cosim
+    cannot be imported (tests/test_sweep_trust.py checks that the two agree)."""
+    line = " | ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+    return f"{type(exc).__name__}: {line}" if line else type(exc).__name__
 
 
 def _version(name: str) -> str:

@@ -27,6 +27,9 @@ from ..design import Design
 from ..errors import InputError
 from ..params import Box
 
+__all__ = ["BOX_STATES", "CertifiedRegion", "certified_region", "ellipse_slice", "largest_level_in_box",
+           "level_extent"]
+
 #: State index and name of each modelling-box constraint |x[i]| <= bound.
 BOX_STATES: tuple[tuple[int, str], ...] = ((2, "phi"), (3, "dphi"))
 

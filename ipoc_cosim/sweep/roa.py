@@ -32,6 +32,8 @@ from ..errors import InputError
 from .region import certified_region
 from .spec import AXES, SweepSpec
 
+__all__ = ["ROA_FILE", "ROA_SIZE", "RoaArea", "read_roa", "roa_areas", "roa_axes", "roa_lines", "write_roa"]
+
 ROA_FILE = "sweep_roa.json"
 #: Grid points per axis of the ``--roa`` preset (100 x 100 = 10,000 points per design).
 ROA_SIZE = 100

@@ -37,8 +37,12 @@ import numpy as np
 
 from .. import numbers
 from ..checks import finite, positive
-from ..cosim.system import check_algorithm
+from ..cosim.system import DEFAULT_ALGORITHM, check_algorithm
 from ..errors import InputError
+
+__all__ = ["AXES", "Axis", "BATCHES_PER_WORKER", "ENGINES", "MAX_AUTO_BATCH", "MAX_POINTS", "STATUSES",
+           "SweepSettings", "SweepSpec", "UNITS", "parse_axis", "parse_number"]
+
 AXES: tuple[str, ...] = ("phi0", "dphi0", "x_d0", "dx_d0", "m0", "m1", "l")
 UNITS: dict[str, str] = {"phi0": "rad", "dphi0": "rad/s", "x_d0": "m", "dx_d0": "m/s", "m0": "kg", "m1": "kg",
                          "l": "m"}
@@ -240,7 +244,7 @@ class SweepSettings:
     engine: str = "fmu"
     stop: float = 10.0
     step: float = 1e-3
-    algorithm: str = "gauss-seidel"
+    algorithm: str = DEFAULT_ALGORITHM
     tol: float = 0.05
     track_limit: float = 1.0
     band: float = 0.02

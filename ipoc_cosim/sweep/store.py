@@ -38,6 +38,11 @@ from ..errors import InputError
 from ..signals import sigint_deferred
 from .spec import AXES, STATUSES
 
+__all__ = ["COLUMNS", "COLUMN_NAMES", "FIGURE_FILE", "FORMAT", "JOURNAL_FILE", "LOCK_FILE", "NUMERIC_COLUMNS",
+           "PARQUET_SETTINGS_KEY", "PREVIOUS", "RESULTS_CSV", "RESULTS_PARQUET", "RowList", "RowMap", "RowTable",
+           "SETTINGS_FILE", "SWEEP_FILES", "Store", "columns", "format_row", "parse_row", "read_parquet_settings",
+           "read_results", "results_csv_text", "write_parquet", "write_results_csv"]
+
 FORMAT = "ipoc-cosim-sweep/2"
 SETTINGS_FILE = "sweep_settings.json"
 JOURNAL_FILE = "sweep_journal.csv"

@@ -23,6 +23,8 @@ from typing import Any, Callable, Iterable, Mapping
 
 from ..errors import RunError
 
+__all__ = ["POLL", "Vetting", "check_workers", "probe_by_value"]
+
 #: Seconds between two looks for workers that joined.
 POLL = 0.5
 

@@ -13,6 +13,8 @@ from typing import Any
 
 from ..signals import ignore_sigint
 
+__all__ = ["dask_setup"]
+
 
 def dask_setup(worker: Any) -> None:
     """Dask preload hook, called in each worker process when its Worker starts."""
