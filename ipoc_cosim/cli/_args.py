@@ -16,9 +16,8 @@ from ..numbers import parse_number, parse_numbers
 from ..signals import EXIT_SIGINT, EXIT_SIGTERM
 
 __all__ = ["EXIT_DIVERGED", "EXIT_FAILURE", "EXIT_SIGINT", "EXIT_SIGTERM", "EXIT_USAGE", "PLANT_FLAGS", "UsageError",
-           "add_plant_args", "add_set_arg", "add_system_args", "assignments", "floats", "given", "names", "number",
-           "params",
-           "resolve_system", "set_value", "spare_inputs"]
+           "add_plant_args", "add_quiet_arg", "add_set_arg", "add_system_args", "assignments", "floats", "given",
+           "names", "number", "params", "progress_setting", "resolve_system", "set_value", "spare_inputs"]
 
 #: docs/errors.md: 0 success, 1 a run that failed (or a bug), 2 bad input, 3 a simulation that diverged,
 #: 130 / 143 interrupted by SIGINT / SIGTERM (:mod:`ipoc_cosim.signals`).
@@ -173,6 +172,17 @@ def params(args: argparse.Namespace) -> Any:
         if getattr(args, k, None) is not None:
             base[k] = getattr(args, k)
     return Params(**base)
+
+
+def add_quiet_arg(p: Any) -> None:
+    """``--quiet``: no progress bar (read back by :func:`progress_setting`)."""
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def progress_setting(args: argparse.Namespace) -> bool | None:
+    """The ``progress`` argument of a library call (:mod:`ipoc_cosim.progress`): False (off) with ``--quiet``,
+    else None (a bar when stderr is a terminal)."""
+    return False if args.quiet else None
 
 
 def given(args: argparse.Namespace, flags: Sequence[tuple[str, str]]) -> list[str]:

@@ -7,7 +7,7 @@ from typing import Any
 
 from ..atomic import check_output_dir
 from ..cosim.system import ALGORITHMS, DEFAULT_ALGORITHM
-from ._args import EXIT_DIVERGED, add_plant_args, number, params
+from ._args import EXIT_DIVERGED, add_plant_args, add_quiet_arg, number, params, progress_setting
 
 __all__ = ["add_parser", "cmd_run"]
 
@@ -22,7 +22,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     r.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="FMI version of the native FMUs co-simulated beside the pythonfmu ones: 2 (default) or 3 "
                         "(fmu/native/fmi3/)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_arg(r)
     add_plant_args(r)
     r.set_defaults(func=cmd_run)
     return r
@@ -37,7 +37,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     check_run_folder(args.out, list(PAPER_DESIGN_NAMES), "--out")
     report = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     summary = run_paper(args.out, variant=args.model or "exact", stop_time=args.stop, step=args.step,
-                        algorithm=args.algorithm, params=params(args), progress=False if args.quiet else None,
+                        algorithm=args.algorithm, params=params(args), progress=progress_setting(args),
                         report=report, fmi=args.fmi)
     print(format_table(summary))
     for name, d in summary["designs"].items():

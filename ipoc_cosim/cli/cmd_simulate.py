@@ -9,8 +9,8 @@ import numpy as np
 
 from ..atomic import check_output_file
 from ..cosim.system import ALGORITHMS, DEFAULT_ALGORITHM
-from ._args import (EXIT_DIVERGED, UsageError, add_set_arg, add_system_args, assignments, floats, names, number,
-                    resolve_system, spare_inputs)
+from ._args import (EXIT_DIVERGED, UsageError, add_quiet_arg, add_set_arg, add_system_args, assignments, floats,
+                    names, number, progress_setting, resolve_system, spare_inputs)
 
 __all__ = ["add_parser", "cmd_simulate"]
 
@@ -39,7 +39,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     s.add_argument("--load-state", metavar="FILE",
                    help="start from the FMU states of FILE (written by --save-state with the same FMUs), at the "
                         "time it was saved (--start defaults to it)")
-    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_arg(s)
     s.set_defaults(func=cmd_simulate)
     return s
 
@@ -96,7 +96,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                           parameters=sets or None, log_every=args.log_every,
                           log_inputs=names(args.log_inputs, "--log-inputs") or (),
                           columns=names(args.outputs, "--outputs"), csv=csv, npz=args.npz,
-                          progress=None if not args.quiet else False, debug_logging=args.debug_logging,
+                          progress=progress_setting(args), debug_logging=args.debug_logging,
                           log_sink=sink, save_state=args.save_state, load_state=args.load_state)
     except CosimError as exc:
         diverged = diverged_stop(exc)

@@ -10,7 +10,7 @@ from typing import Any
 
 from ..atomic import check_output_dir
 from ..signals import exit_code
-from ._args import UsageError, number
+from ._args import UsageError, add_quiet_arg, number, progress_setting
 from ..cosim.system import ALGORITHMS
 from ..sweep.spec import BATCHES_PER_WORKER, ENGINES, MAX_AUTO_BATCH
 
@@ -107,7 +107,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     e.add_argument("--color", choices=("outcome", "settle_phi", "settle_xd"), default="outcome",
                    help="heat-map colour (default outcome)")
     e.add_argument("--no-figure", action="store_true", help="do not draw the heat map")
-    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_arg(e)
     e.add_argument("--roa", action="store_true",
                    help="region-of-attraction map: a dense (phi0, dphi0) grid per design (default 100 x 100, batch "
                         "engine), the certified set drawn, the ratio converged area / certified area printed and "
@@ -199,7 +199,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         ex = Execution(serial=args.serial, scheduler=args.scheduler, workers=args.workers, batch_size=args.batch_size,
                        limit=args.limit, retries=args.retries, wait_workers=args.wait_workers, timeout=args.timeout,
-                       progress=False if args.quiet else None)
+                       progress=progress_setting(args))
         report = run_sweep(spec, designs, args.out, settings=settings, execution=ex, fresh=args.fresh,
                            figure=not args.no_figure, color=args.color, backend=args.backend or "pythonfmu")
     except SweepInterrupted as exc:
