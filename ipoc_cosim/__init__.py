@@ -38,7 +38,7 @@ _EXPORTS: dict[str, str] = {
     "build_all": "fmu",                                            # plant + controller FMUs
     "closed_loop_system": "closed_loop",                           # two FMUs -> a System
     "run_paper": "experiment",                                     # the main job: the paper's case end to end
-    **dict.fromkeys(("System", "Master", "simulate"), "cosim"),    # the FMI 2.0 co-simulation master
+    **dict.fromkeys(("System", "Master", "simulate"), "cosim"),    # the FMI 2.0 / 3.0 co-simulation master
     "load_system": "ssp",                                          # a system file: JSON or SSP 1.0
     **dict.fromkeys(("SweepSpec", "run_sweep"), "sweep"),          # many closed-loop runs, serially or on Dask
     **dict.fromkeys(("InputError", "RunError"), "errors"),

@@ -186,3 +186,111 @@ def test_the_sweep_table_and_region_lines_are_what_the_default_grid_gives(tmp_pa
                 and f"track limit exceeded {track}, left the box {box}" in line), (label, line)
     region = next(b for b in _text_blocks(text) if "certified region" in b[0])
     assert all(line in printed for line in region), "\n".join(printed)
+
+
+# ---- the README's "Where to change what" table ------------------------------------------------------------
+#: Each row (by the start of its first column) → (a module it names, words its docstring must hold): what the
+#: row says the place holds, as a fact a reader can check. A new row needs its claim here.
+WHERE_CLAIMS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "the plant, eq. (4)": ("plant.py", ("eq. (4)", "rk4", "imports nothing from the package")),
+    "premises, memberships": ("memberships.py", ("premise", "memberships")),
+    "the LMIs of Theorems 1 and 2": ("lmi.py", ("theorem 1", "theorem 2", "largest decay rate")),
+    "certified designs": ("certified_lmi.py", ("certified", "fuzzy lyapunov", "robust", "containment")),
+    "the PDC law, the LQR baseline": ("pdc.py", ("pdc law",)),
+    "the paper's case": ("paper.py", ("the paper's case", "initial state", "designs")),
+    "what a design file holds": ("design.py", ("json",)),
+    "the closed-loop wiring and how a run is judged": ("closed_loop.py", ("wiring", "judged")),
+    "the main job": ("experiment.py", ("the main job",)),
+    "the FMUs' variables": ("fmu/interface.py", ("every fmu's variables", "every backend")),
+    "the native FMUs' platforms, FMI 3.0": ("fmu/platforms.py", ("platforms", "compilers")),
+    "the co-simulation master": ("cosim/__init__.py", ("co-simulation master", "fmi 3.0")),
+    "a work-around for a dependency's defect": ("_compat/__init__.py", ("one module per dependency",
+                                                                         "the version", "the test")),
+    "SSP 1.0 / OSP files": ("ssp/__init__.py", ("ssp 1.0", "osp")),
+    "libcosim, non-Python hosts": ("interop/__init__.py", ("libcosim", "non-python host")),
+    "sweeps (Dask)": ("sweep/__init__.py", ("sweeps", "dask")),
+    "a command or an option": ("cli/_args.py", ("--set", "plant options")),
+    "errors and exit codes": ("errors.py", ("inputerror", "runerror", "exits with code 2", "code 1")),
+    "number checks, number syntax": ("checks.py", ("number checks",)),
+}
+
+
+def _where_rows() -> list[tuple[str, list[str]]]:
+    """(first column, the backquoted names of the second) of each row of the README's table."""
+    section = README.read_text(encoding="utf-8").split("## Where to change what", 1)[1].split("\n## ", 1)[0]
+    rows = []
+    for line in section.splitlines():
+        if line.startswith("| ") and not line.startswith(("| to change", "|---")):
+            concept, where = (c.strip() for c in line.strip().strip("|").split(" | ", 1))
+            rows.append((concept, re.findall(r"`([^`]+)`", where)))
+    return rows
+
+
+def _resolve(item: str, folders: list[Path]) -> list[Path]:
+    """The files or folders a table entry names: from the root, the package, or a folder named before it."""
+    pattern = item.replace("<command>", "*")
+    found: list[Path] = []
+    for base in (ROOT, ROOT / "ipoc_cosim", *folders):
+        found += [p for p in base.glob(pattern)] if "*" in pattern else [base / item] if (base / item).exists() else []
+    return found
+
+
+def test_every_row_of_where_to_change_what_names_places_that_exist():
+    rows = _where_rows()
+    assert len(rows) >= 15
+    for concept, items in rows:
+        folders: list[Path] = []
+        paths = [i for i in items if i.endswith(("/", ".py", ".c", ".h", ".md"))]
+        assert paths, concept
+        for item in paths:
+            found = _resolve(item, folders)
+            assert found, f"{concept}: {item} does not exist"
+            folders += [p for p in found if p.is_dir()]
+
+
+def test_every_row_of_where_to_change_what_holds_what_it_says():
+    import ast
+
+    rows = dict(_where_rows())
+    unclaimed = [c for c in rows if not any(c.startswith(k) for k in WHERE_CLAIMS)]
+    assert unclaimed == [], "give these rows a claim in WHERE_CLAIMS"
+    for start, (module, words) in WHERE_CLAIMS.items():
+        concept = next(c for c in rows if c.startswith(start))
+        assert any(i.endswith(module) or module.startswith(i) for i in rows[concept]), (concept, module)
+        doc = (ast.get_docstring(ast.parse((ROOT / "ipoc_cosim" / module).read_text(encoding="utf-8"))) or "")
+        doc = " ".join(doc.lower().split())
+        assert [w for w in words if w not in doc] == [], f"{module}'s docstring does not say so ({concept})"
+    # the symbols named beside the modules are theirs
+    import ipoc_cosim.design
+    import ipoc_cosim.errors
+
+    assert {"Design"} <= set(ipoc_cosim.design.__all__) and {"InputError", "RunError"} <= set(ipoc_cosim.errors.__all__)
+
+
+def test_the_readme_says_which_fmus_carry_the_python_plant():
+    # a pythonfmu FMU carries the kernel package (plant.py among it); a native FMU carries C sources only
+    from ipoc_cosim.fmu.bundling import KERNEL_FILES
+    from ipoc_cosim.fmu.native import SOURCE_FILES, SOURCE_FILES3
+
+    assert "plant.py" in KERNEL_FILES
+    assert "model.c" in SOURCE_FILES and not [f for f in (*SOURCE_FILES, *SOURCE_FILES3) if f.endswith(".py")]
+    assert (ROOT / "fmu_src" / "c" / "plant" / "model.c").is_file()
+    row = next(c for c in README.read_text(encoding="utf-8").splitlines() if c.startswith("| the plant, eq. (4)"))
+    assert "every pythonfmu FMU carries it" in row and "native FMUs carry its C twin" in row
+
+
+def _empty_sections(text: str) -> list[str]:
+    """Section headings (``##`` and deeper; a page's title may open straight on its first section) followed, after
+    blank lines, by a deeper heading with no text between: code blocks aside."""
+    text = re.sub(r"```.*?```", "```", text, flags=re.S)
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    return [a for a, b in zip(lines, lines[1:]) if a.startswith("##") and b.startswith("#")
+            and len(b) - len(b.lstrip("#")) > len(a) - len(a.lstrip("#"))]
+
+
+def test_no_page_has_a_heading_with_nothing_under_it_but_subheadings():
+    assert _empty_sections("## A\n\n### B\n\ntext\n") == ["## A"] and _empty_sections("## A\ntext\n### B\n") == []
+    assert _empty_sections("# Title\n\n## A\ntext\n") == []
+    pages = [README, *sorted((ROOT / "docs").glob("*.md"))]
+    found = {p.name: _empty_sections(p.read_text(encoding="utf-8")) for p in pages}
+    assert {k: v for k, v in found.items() if v} == {}

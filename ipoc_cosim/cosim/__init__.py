@@ -1,4 +1,4 @@
-"""General FMI 2.0 co-simulation master on fmpy.
+"""General co-simulation master on fmpy for FMI 2.0 and FMI 3.0 co-simulation FMUs (FMI only, no pendulum).
 
 Describe a system of FMU instances and connections (:class:`System`), then run it
 with :func:`simulate` (one shot) or a reusable :class:`Master`::

@@ -1,4 +1,5 @@
-"""FMI 2.0 co-simulation FMUs on fmpy: loading, model interface, one running instance.
+"""Co-simulation FMUs on fmpy: loading (FMI 2.0; FMI 3.0 through :mod:`.fmi3_binding`), what the master reads
+from a modelDescription (:class:`FmuDescription`), one running instance.
 
 The hot-path functions (get/set/doStep) are the raw ctypes symbols of the FMU's
 shared library without argtypes; callers pass ready-made ctypes objects and check

@@ -1,4 +1,5 @@
-"""Fixed-step FMI 2.0 co-simulation master (Gauss–Seidel or Jacobi) on fmpy.
+"""Fixed-step co-simulation master (Gauss–Seidel or Jacobi) on fmpy: FMI 2.0 calls, FMI 3.0 FMUs behind them
+(:mod:`.fmi3_binding`).
 
 Communication points are t_k = start + k*h, k = 0..N. Both algorithms initialise
 with one Gauss–Seidel propagation of all connections inside initialization mode.

@@ -1,9 +1,9 @@
-"""The native backend: FMI 2.0 FMUs (Co-Simulation and Model Exchange) compiled from C99 sources.
+"""The native backend: FMI 2.0 and FMI 3.0 FMUs (Co-Simulation and Model Exchange) compiled from C99 sources.
 
-An FMU is ``fmu_src/c/fmi2_glue.c`` (every fmi2* function, shared), ``fmu_src/c/<kind>/model.c`` (the model's
-equations), ``model.h``/``fp_strict.h``, and a ``config.h`` generated here from the :class:`~.interface.Interface`
-(GUID, model identifier, the variable table with the baked-in start values, one ``VR_<name>`` per variable, the
-Model Exchange state vector). The FMU ships those sources (with ``buildDescription.xml`` and the FMI 2.0 type
+An FMI 2.0 FMU is ``fmu_src/c/fmi2_glue.c`` (every fmi2* function, shared; FMI 3.0: ``fmi3_glue.c``),
+``fmu_src/c/<kind>/model.c`` (the model's equations), ``model.h``/``fp_strict.h``, and a ``config.h`` generated
+here from the :class:`~.interface.Interface` (GUID, model identifier, the variable table with the baked-in start
+values, one ``VR_<name>`` per variable, the Model Exchange state vector). The FMU ships those sources (with ``buildDescription.xml`` and the FMI 2.0 type
 headers from fmpy) and one binary per platform (:mod:`.platforms`: linux64, win64, aarch64-linux): this machine's
 built by ``fmpy.build.build_platform_binary`` (CMake), the others by their cross compiler from the same sources.
 Same interface, same bytes: the GUID is derived from the content and the archive is written reproducibly.
