@@ -44,6 +44,16 @@ static const fmi2ValueReference DERIVATIVE_VRS[N_STATES] = {DERIVATIVE_VR_LIST};
 
 /* ---- instance helpers ------------------------------------------------------------------------------ */
 
+/* printf-format the variadic arguments after <format>, the calling function's last named parameter, into the
+ * char array <buffer> (cut to its size) */
+#define FORMAT_VARARGS(buffer, format)                                                                     \
+    do {                                                                                                   \
+        va_list args_;                                                                                     \
+        va_start(args_, format);                                                                           \
+        vsnprintf(buffer, sizeof buffer, format, args_);                                                   \
+        va_end(args_);                                                                                     \
+    } while (0)
+
 static void log_message(Instance *inst, fmi2Status status, const char *category, const char *text)
 {
     if (inst->callbacks.logger != NULL)
@@ -53,10 +63,7 @@ static void log_message(Instance *inst, fmi2Status status, const char *category,
 
 fmi2Status instance_fail(Instance *inst, const char *format, ...)
 {
-    va_list args;
-    va_start(args, format);
-    vsnprintf(inst->message, sizeof inst->message, format, args);
-    va_end(args);
+    FORMAT_VARARGS(inst->message, format);
     log_message(inst, fmi2Error, "logStatusError", inst->message);
     inst->state = ST_ERROR;
     return fmi2Error;
@@ -80,10 +87,7 @@ void instance_log(Instance *inst, int category, const char *format, ...)
     if (!instance_logs(inst, category))
         return;
     char text[1024];
-    va_list args;
-    va_start(args, format);
-    vsnprintf(text, sizeof text, format, args);
-    va_end(args);
+    FORMAT_VARARGS(text, format);
     log_message(inst, fmi2OK, LOG_NAMES[category], text);
 }
 

@@ -53,10 +53,7 @@ static void forward_log(fmi2ComponentEnvironment env, fmi2String instanceName, f
     if (e == NULL || e->log_message == NULL)
         return;
     char text[1024];
-    va_list args;
-    va_start(args, message);
-    vsnprintf(text, sizeof text, message, args);
-    va_end(args);
+    FORMAT_VARARGS(text, message);
     /* fmi2OK..fmi2Fatal are fmi3OK..fmi3Fatal */
     e->log_message(e->environment, status <= fmi2Fatal ? (fmi3Status)status : fmi3Error, category, text);
 }
@@ -449,64 +446,31 @@ FMI3_FUNCTION(fmi3Status, fmi3ExitConfigurationMode)(fmi3Instance instance)
     REFUSE("fmi3ExitConfigurationMode", "no structural parameters");
 }
 
-#define NO_CLOCKS(function) REFUSE(function, "no clocks")
+/* A clock function, refused (these FMUs have no clocks): fmi3Status name(instance, valueReferences,
+ * nValueReferences, <params>); <unused>: a (void) cast of each parameter of <params>. */
+#define IPOC_PARAMS(...) __VA_ARGS__
+#define NO_CLOCKS(name, params, unused)                                                                      \
+    FMI3_FUNCTION(fmi3Status, name)(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n,          \
+                                    IPOC_PARAMS params)                                                        \
+    {                                                                                                          \
+        (void)vrs, (void)n;                                                                                    \
+        unused                                                                                                 \
+        REFUSE(#name, "no clocks");                                                                            \
+    }
 
-FMI3_FUNCTION(fmi3Status, fmi3GetIntervalDecimal)(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n,
-                                                  fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
-{
-    (void)vrs, (void)n, (void)intervals, (void)qualifiers;
-    NO_CLOCKS("fmi3GetIntervalDecimal");
-}
-
-FMI3_FUNCTION(fmi3Status, fmi3GetIntervalFraction)(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n,
-                                                   fmi3UInt64 counters[], fmi3UInt64 resolutions[],
-                                                   fmi3IntervalQualifier qualifiers[])
-{
-    (void)vrs, (void)n, (void)counters, (void)resolutions, (void)qualifiers;
-    NO_CLOCKS("fmi3GetIntervalFraction");
-}
-
-FMI3_FUNCTION(fmi3Status, fmi3GetShiftDecimal)(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n,
-                                               fmi3Float64 shifts[])
-{
-    (void)vrs, (void)n, (void)shifts;
-    NO_CLOCKS("fmi3GetShiftDecimal");
-}
-
-FMI3_FUNCTION(fmi3Status, fmi3GetShiftFraction)(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n,
-                                                fmi3UInt64 counters[], fmi3UInt64 resolutions[])
-{
-    (void)vrs, (void)n, (void)counters, (void)resolutions;
-    NO_CLOCKS("fmi3GetShiftFraction");
-}
-
-FMI3_FUNCTION(fmi3Status, fmi3SetIntervalDecimal)(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n,
-                                                  const fmi3Float64 intervals[])
-{
-    (void)vrs, (void)n, (void)intervals;
-    NO_CLOCKS("fmi3SetIntervalDecimal");
-}
-
-FMI3_FUNCTION(fmi3Status, fmi3SetIntervalFraction)(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n,
-                                                   const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
-{
-    (void)vrs, (void)n, (void)counters, (void)resolutions;
-    NO_CLOCKS("fmi3SetIntervalFraction");
-}
-
-FMI3_FUNCTION(fmi3Status, fmi3SetShiftDecimal)(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n,
-                                               const fmi3Float64 shifts[])
-{
-    (void)vrs, (void)n, (void)shifts;
-    NO_CLOCKS("fmi3SetShiftDecimal");
-}
-
-FMI3_FUNCTION(fmi3Status, fmi3SetShiftFraction)(fmi3Instance instance, const fmi3ValueReference vrs[], size_t n,
-                                                const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
-{
-    (void)vrs, (void)n, (void)counters, (void)resolutions;
-    NO_CLOCKS("fmi3SetShiftFraction");
-}
+NO_CLOCKS(fmi3GetIntervalDecimal, (fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]),
+          (void)intervals; (void)qualifiers;)
+NO_CLOCKS(fmi3GetIntervalFraction,
+          (fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]),
+          (void)counters; (void)resolutions; (void)qualifiers;)
+NO_CLOCKS(fmi3GetShiftDecimal, (fmi3Float64 shifts[]), (void)shifts;)
+NO_CLOCKS(fmi3GetShiftFraction, (fmi3UInt64 counters[], fmi3UInt64 resolutions[]), (void)counters; (void)resolutions;)
+NO_CLOCKS(fmi3SetIntervalDecimal, (const fmi3Float64 intervals[]), (void)intervals;)
+NO_CLOCKS(fmi3SetIntervalFraction, (const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]),
+          (void)counters; (void)resolutions;)
+NO_CLOCKS(fmi3SetShiftDecimal, (const fmi3Float64 shifts[]), (void)shifts;)
+NO_CLOCKS(fmi3SetShiftFraction, (const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]),
+          (void)counters; (void)resolutions;)
 
 FMI3_FUNCTION(fmi3Status, fmi3ActivateModelPartition)(fmi3Instance instance, fmi3ValueReference clockReference,
                                                       fmi3Float64 activationTime)

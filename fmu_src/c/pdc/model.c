@@ -431,22 +431,18 @@ fmi2Status model_partial(Instance *inst, fmi2ValueReference unknown, fmi2ValueRe
         return instance_fail(inst, "fmi2GetDirectionalDerivative: value reference %u is not an input (x_d, dx_d, "
                              "phi, dphi)", (unsigned)known);
     }
-    if (unknown == VR_u) {
-        if (check_bounds(inst) != fmi2OK)
-            return fmi2Error;
-        double grad[4];
-        pdc_gradient(r, grad);
-        *value = grad[j];
-        return fmi2OK;
-    }
-    if (unknown == VR_V) {
-        if (check_bounds(inst) != fmi2OK)
-            return fmi2Error;
-        double grad[4];
-        lyapunov_gradient(r, grad);
-        *value = grad[j];
-        return fmi2OK;
-    }
-    return instance_fail(inst, "fmi2GetDirectionalDerivative: value reference %u is not an output (u, V)",
-                         (unsigned)unknown);
+    void (*gradient)(const double *, double[4]);
+    if (unknown == VR_u)
+        gradient = pdc_gradient;
+    else if (unknown == VR_V)
+        gradient = lyapunov_gradient;
+    else
+        return instance_fail(inst, "fmi2GetDirectionalDerivative: value reference %u is not an output (u, V)",
+                             (unsigned)unknown);
+    if (check_bounds(inst) != fmi2OK)
+        return fmi2Error;
+    double grad[4];
+    gradient(r, grad);
+    *value = grad[j];
+    return fmi2OK;
 }
