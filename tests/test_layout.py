@@ -147,3 +147,22 @@ def test_the_paper_case_lives_in_paper():
     # section IV's plant with the corrected g; the defaults of params.Preset are the same numbers
     assert paper.PAPER.params.as_dict() == {"m0": 1.5, "m1": 0.3, "l": 0.3, "g": 9.81}
     assert paper.PAPER == params.Preset()
+
+
+def _mentions(text: str) -> list[str]:
+    """The modules whose source holds ``text``."""
+    return sorted(n for n, p in MODULES.items() if text in p.read_text(encoding="utf-8"))
+
+
+def test_the_version_the_guid_placeholder_and_the_binary_path_are_stated_once():
+    # the package's version: version.py (probe.py reads other packages' versions, on workers without ipoc_cosim)
+    assert _mentions("importlib.metadata") == ["ipoc_cosim.sweep.probe", "ipoc_cosim.version"]
+    assert _mentions('"0.1.0"') == ["ipoc_cosim.version"]  # its docstring's example; no fallback elsewhere
+    # the GUID placeholder: defined in bundling, exported by it alone
+    assert _mentions("PLACEHOLDER_GUID =") == ["ipoc_cosim.fmu.bundling"]
+    exporting = [n for n in IMPORTABLE if "PLACEHOLDER_GUID" in getattr(importlib.import_module(n), "__all__", ())]
+    assert exporting == ["ipoc_cosim.fmu.bundling"]
+    # the archive path of the binary fmpy loads: fmu.platforms.fmpy_binary (fmu.validate's own platform_binary
+    # is to become that function when validate.py's split lands: issue 19)
+    assert set(_mentions("sharedLibraryExtension")) <= {"ipoc_cosim.fmu.platforms", "ipoc_cosim.fmu.validate"}
+    assert "ipoc_cosim.fmu.platforms" in _mentions("sharedLibraryExtension")
