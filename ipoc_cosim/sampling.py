@@ -12,7 +12,7 @@ from scipy.linalg import expm
 
 from .design import Design
 from .errors import InputError
-from .lqr import linearisation
+from .ts_model import linearisation
 from .memberships import memberships, premises
 from .params import Params
 from .reference import SEMANTICS

@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 from scipy.signal import place_poles  # noqa: F401  (scipy present)
 
-from ipoc_cosim.lqr import linearisation, lqr_design
+from ipoc_cosim.lqr import lqr_design
+from ipoc_cosim.ts_model import linearisation
 from ipoc_cosim.plant import rhs
 
 
