@@ -210,6 +210,7 @@ WHERE_CLAIMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "libcosim, non-Python hosts": ("interop/__init__.py", ("libcosim", "non-python host")),
     "sweeps (Dask)": ("sweep/__init__.py", ("sweeps", "dask")),
     "a command or an option": ("cli/_args.py", ("--set", "plant options")),
+    "the package's version": ("version.py", ("version, stated once",)),
     "errors and exit codes": ("errors.py", ("inputerror", "runerror", "exits with code 2", "code 1")),
     "number checks, number syntax": ("checks.py", ("number checks",)),
 }
