@@ -19,10 +19,9 @@ from pathlib import Path
 from typing import Iterable, Literal, Mapping, Sequence
 
 from ..design import Design
-from ..errors import InputError
+from ..errors import FmuBuildError, InputError
 from ..paper import PAPER
 from ..params import Params
-from .errors import FmuBuildError
 from .interface import Interface, check_model_name, controller_interface, controller_model_name, plant_interface
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "NATIVE_SUBDIR", "Backend", "build_fmu", "build_plant_fmu",
@@ -99,7 +98,7 @@ def build_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *, backe
         raise InputError("build_fmu builds with one backend: 'pythonfmu' or 'native'")
     dest_dir = Path(dest_dir)
     if backend == "pythonfmu":
-        from .pythonfmu import build_pythonfmu_fmu
+        from .pythonfmu_backend import build_pythonfmu_fmu
 
         if fmi != 2:
             raise InputError("the pythonfmu backend writes FMI 2.0 FMUs only: FMI 3.0 needs --backend native")
