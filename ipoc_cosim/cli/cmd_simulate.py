@@ -8,8 +8,9 @@ from typing import Any
 import numpy as np
 
 from ..atomic import check_output_file
-from ._args import (EXIT_DIVERGED, UsageError, add_set_arg, add_system_args, assignments, floats, names, number,
-                    resolve_system, spare_inputs)
+from ..cosim.system import ALGORITHMS, DEFAULT_ALGORITHM
+from ._args import (EXIT_DIVERGED, UsageError, add_quiet_arg, add_set_arg, add_system_args, assignments, floats,
+                    names, number, progress_setting, resolve_system, spare_inputs)
 
 __all__ = ["add_parser", "cmd_simulate"]
 
@@ -18,7 +19,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``simulate`` to the CLI's sub-parsers."""
     s = sub.add_parser("simulate", help="co-simulate plant + controller FMUs, or a system file")
     s.add_argument("files", nargs="+", help="PLANT.fmu CONTROLLER.fmu, or SYSTEM.json / SYSTEM.ssp / SYSTEM.ssd")
-    s.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"))
+    s.add_argument("--algorithm", choices=ALGORITHMS)
     s.add_argument("--step", type=number, help="communication step (s), default 1e-3")
     s.add_argument("--stop", type=number, help="stop time (s), default 20")
     s.add_argument("--start", type=number, help="start time (s), default the system's, else 0")
@@ -38,7 +39,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     s.add_argument("--load-state", metavar="FILE",
                    help="start from the FMU states of FILE (written by --save-state with the same FMUs), at the "
                         "time it was saved (--start defaults to it)")
-    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_arg(s)
     s.set_defaults(func=cmd_simulate)
     return s
 
@@ -85,7 +86,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from ..cosim.state_file import read_states
 
         start = read_states(args.load_state).time
-    algorithm = args.algorithm or system.algorithm or "gauss-seidel"
+    algorithm = args.algorithm or system.algorithm or DEFAULT_ALGORITHM
     h_max = _plant_h_max(system, sets)
     if h_max is not None:
         check_substeps(step, h_max, f"{PLANT}.h_max")
@@ -95,7 +96,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                           parameters=sets or None, log_every=args.log_every,
                           log_inputs=names(args.log_inputs, "--log-inputs") or (),
                           columns=names(args.outputs, "--outputs"), csv=csv, npz=args.npz,
-                          progress=None if not args.quiet else False, debug_logging=args.debug_logging,
+                          progress=progress_setting(args), debug_logging=args.debug_logging,
                           log_sink=sink, save_state=args.save_state, load_state=args.load_state)
     except CosimError as exc:
         diverged = diverged_stop(exc)

@@ -14,10 +14,11 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator, Mapping, Sequence
 
-from ..cosim.binding import Slave, open_fmu, platform_binary
+from ..cosim.binding import Slave, open_fmu
 from ..errors import RunError
 from .interface import DEFAULT_EXPERIMENT, STATE_NAMES
 from .interface_check import fuzzy_gains, gain_names, pdc_gains, starts_of
+from .platforms import fmpy_binary
 from .validate3 import is_fmi3
 
 __all__ = ["PLANT_PROBE", "PROBE_RTOL", "PROBE_STATES", "Probe", "behaviour_problems", "has_binary",
@@ -34,7 +35,7 @@ PLANT_PROBE = (1e-3, 3.0)  # the plant's probe: one step h (s) with the force u 
 def has_binary(path: "str | os.PathLike[str]", md: Any) -> bool:
     """The co-simulation FMU at ``path`` (fmpy's model description ``md``) carries a binary for this platform."""
     with zipfile.ZipFile(path) as zf:
-        return platform_binary(md.coSimulation.modelIdentifier, md.fmiVersion) in zf.namelist()
+        return fmpy_binary(md.coSimulation.modelIdentifier, 3 if is_fmi3(md) else 2) in zf.namelist()
 
 
 class Probe:

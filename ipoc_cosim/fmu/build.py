@@ -20,9 +20,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Iterable, Literal, Mapping, Sequence
 
 from ..design import Design
-from ..errors import InputError
+from ..errors import FmuBuildError, InputError
 from ..params import Params
-from .errors import FmuBuildError
 from .interface import Interface, check_model_name, controller_interface, controller_model_name, plant_interface
 
 if TYPE_CHECKING:
@@ -104,7 +103,7 @@ def build_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *, backe
         raise InputError("build_fmu builds with one backend: 'pythonfmu' or 'native'")
     dest_dir = Path(dest_dir)
     if backend == "pythonfmu":
-        from .pythonfmu import build_pythonfmu_fmu
+        from .pythonfmu_backend import build_pythonfmu_fmu
 
         if fmi != 2:
             raise InputError("the pythonfmu backend writes FMI 2.0 FMUs only: FMI 3.0 needs --backend native")

@@ -22,12 +22,12 @@ from pathlib import Path
 from typing import Mapping
 
 from ..archives import ArchiveError, check_archive
-from ..cosim.binding import platform_binary
 from .behaviour import behaviour_problems
 from .bundling import guid_of_archive
 from .design_claims import baked_gains_problems
 from .interface import DEFAULT_EXPERIMENT, Interface
 from .interface_check import compare_with_interface, interface_of
+from .platforms import fmpy_binary
 from .pythonfmu_resources import pythonfmu_resource_problems
 from .validate3 import description3_problems, is_fmi3, scalar_view
 
@@ -86,7 +86,7 @@ def validate_fmu(path: "str | os.PathLike[str]", interface: Interface | None = N
             problems.append(f'{type(k).__name__} must have needsExecutionTool="false"')
         if k.modelIdentifier != md.modelName:
             problems.append(f"modelIdentifier {k.modelIdentifier!r} differs from modelName {md.modelName!r}")
-        binary = platform_binary(k.modelIdentifier, md.fmiVersion)
+        binary = fmpy_binary(k.modelIdentifier, 3 if is_fmi3(md) else 2)
         if binary not in names:
             problems.append(f"no binary for this platform: {binary} is missing")
     de = md.defaultExperiment
@@ -111,8 +111,8 @@ def validate_fmu(path: "str | os.PathLike[str]", interface: Interface | None = N
     if "resources/slavemodule.txt" in names:
         tampered += pythonfmu_resource_problems(md.modelName, resources)
     problems += tampered
-    if handed and md.coSimulation is not None and platform_binary(md.coSimulation.modelIdentifier,
-                                                                   md.fmiVersion) in names:
+    if handed and md.coSimulation is not None and fmpy_binary(md.coSimulation.modelIdentifier,
+                                                               3 if is_fmi3(md) else 2) in names:
         if tampered:
             problems.append("not run (its content is not what was built here, see above): the values its "
                             "binary computes were not compared with its modelDescription")
