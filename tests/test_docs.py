@@ -202,6 +202,8 @@ WHERE_CLAIMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "the closed-loop wiring and how a run is judged": ("closed_loop.py", ("wiring", "judged")),
     "the main job": ("experiment.py", ("the main job",)),
     "the FMUs' variables": ("fmu/interface.py", ("every fmu's variables", "every backend")),
+    "the checks of a built FMU": ("fmu/validate.py", ("checks of a built fmu", "fmpy's validator", "guid",
+                                                      "split by job")),
     "the native FMUs' platforms, FMI 3.0": ("fmu/platforms.py", ("platforms", "compilers")),
     "the co-simulation master": ("cosim/__init__.py", ("co-simulation master", "fmi 3.0")),
     "a work-around for a dependency's defect": ("_compat/__init__.py", ("one module per dependency",
