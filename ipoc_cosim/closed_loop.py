@@ -1,5 +1,6 @@
 """The plant ↔ controller wiring of a closed loop, as a co-simulation System (light: no LMI or build imports),
-and how a closed-loop run is judged (:func:`assess`). The paper's own case is :mod:`ipoc_cosim.paper`; the
+and the judge's verdict (:mod:`ipoc_cosim.judge`, the rules and limits) on its co-simulation log (:func:`assess`,
+:func:`diverged_stop`). The paper's own case is :mod:`ipoc_cosim.paper`; the
 end-to-end run is :mod:`ipoc_cosim.experiment`.
 
 Instances are named "plant" and "controller"; the log columns are "plant.x_d", …, "controller.u".
@@ -13,18 +14,17 @@ from typing import Mapping
 
 import numpy as np
 
-from .checks import is_real, positive
+from .checks import is_real
 from .cosim import Connection, CosimError, CosimResult, Instance, System
 from .errors import InputError, RunError
+from .judge import Verdict, judge
 from .params import STATE_NAMES
 
-__all__ = ["CONTROLLER", "Diverged", "MAX_SUBSTEPS", "PHI_FALLEN", "PLANT", "assess", "check_substeps",
-           "closed_loop_system", "diverged_stop",
+__all__ = ["CONTROLLER", "Diverged", "PLANT", "assess", "closed_loop_system", "diverged_stop", "judge_log",
+           "plant_blew_up",
            "trajectory_columns", "x0_parameters"]
 
 PLANT, CONTROLLER = "plant", "controller"
-PHI_FALLEN = math.pi / 2  # |phi| beyond this: the pendulum is below the horizontal, the run diverged
-MAX_SUBSTEPS = 100_000    # RK4 sub-steps per communication step the plant FMU is allowed (ceil(h / h_max))
 
 
 def closed_loop_system(plant_fmu: "str | Path | bytes", controller_fmu: "str | Path | bytes",
@@ -61,17 +61,6 @@ def trajectory_columns(data: np.ndarray) -> dict[str, np.ndarray]:
     return cols
 
 
-def check_substeps(step: float, h_max: float, where: str = f"{PLANT}.h_max") -> int:
-    """The plant FMU integrates each step h by ceil(h / h_max) RK4 sub-steps: refuse (InputError) more than
-    MAX_SUBSTEPS, which would run for hours without a word. Returns the count."""
-    h_max = positive(h_max, where, "s")
-    n = math.ceil(step / h_max - 1e-9)
-    if n > MAX_SUBSTEPS:
-        raise InputError(f"{where}={h_max:g} s with a step of {step:g} s means {n:,} RK4 sub-steps per step "
-                         f"(at most {MAX_SUBSTEPS:,}): raise h_max or shorten the step")
-    return n
-
-
 class Diverged(RunError):
     """A closed-loop run that diverged so far that an FMU stopped it (the CLI's exit code 3, as for a completed
     run that diverged); ``result`` is the assessed partial run."""
@@ -81,65 +70,57 @@ class Diverged(RunError):
         self.result = result
 
 
+def plant_blew_up(error: CosimError) -> float | None:
+    """The start (s) of the step in which the plant FMU stopped the run because its state became non-finite
+    (its error says so), else None."""
+    return error.time if error.instance == PLANT and "non-finite" in str(error) else None
+
+
+def judge_log(data: np.ndarray, complete: bool = True, blew_up_at: float | None = None) -> Verdict | None:
+    """The judge's verdict on a master log (None: the log lacks the plant's state columns). V is the controller's
+    output (rule 2 only when complete), the box its in_box output."""
+    names = data.dtype.names or ()
+    if any(f"{PLANT}.{n}" not in names for n in STATE_NAMES):
+        return None
+    x = np.column_stack([data[f"{PLANT}.{n}"] for n in STATE_NAMES])
+    v = data[f"{CONTROLLER}.V"] if f"{CONTROLLER}.V" in names and len(data) else None
+    in_box = data[f"{CONTROLLER}.in_box"] if f"{CONTROLLER}.in_box" in names else None
+    return judge(data["time"], x, lyapunov=None if v is None else (v[0], v[-1]), in_box=in_box,
+                 complete=complete, blew_up_at=blew_up_at)
+
+
+def _end_state(data: np.ndarray) -> str:
+    last = data[-1]
+    return f"at the end |x_d| = {abs(last[f'{PLANT}.x_d']):.3g} m, |phi| = {abs(last[f'{PLANT}.phi']):.3g} rad"
+
+
 def diverged_stop(error: BaseException) -> Diverged | None:
-    """A :class:`Diverged` for a run an FMU stopped because the closed loop diverged: the rows so far show it
-    (:func:`assess`: a non-finite state, |phi| > pi/2, V growing), or the plant stopped on a non-finite state.
-    None for anything else (an interrupt, another failure)."""
+    """A :class:`Diverged` for a run an FMU stopped because the closed loop diverged: the judge (:mod:`.judge`,
+    rule 1: a non-finite state, |phi| > pi/2 in the rows so far, or the plant stopping on a non-finite state;
+    V is not judged, the run is cut). None for anything else (an interrupt, another failure)."""
     if not isinstance(error, CosimError) or isinstance(error, KeyboardInterrupt) or error.result is None:
         return None
     stopped = error.result
-    names = stopped.data.dtype.names or ()
-    why = None
-    if all(f"{PLANT}.{n}" in names for n in STATE_NAMES):  # the states so far (V is not judged: the run is cut)
-        why = _state_divergence(stopped.data["time"], np.column_stack([stopped.data[f"{PLANT}.{n}"]
-                                                                        for n in STATE_NAMES]))
-    if why is None:
-        if error.instance != PLANT or "non-finite" not in str(error):
-            return None
-        why = f"diverged: the plant state became non-finite at t={error.time:g} s"
-    message = f"{why}; the run then stopped: {error}"
+    verdict = judge_log(stopped.data, complete=False, blew_up_at=plant_blew_up(error))
+    if verdict is None and plant_blew_up(error) is not None:  # no state columns logged: the plant's word alone
+        verdict = judge(np.zeros(1), np.zeros((1, 4)), blew_up_at=plant_blew_up(error))
+    if verdict is None or not verdict.diverged:
+        return None
+    message = f"diverged: {verdict.reason}; the run then stopped: {error}"
     return Diverged(message, dataclasses.replace(stopped, status="diverged", message=message))
 
 
-def _state_divergence(t: np.ndarray, x: np.ndarray) -> str | None:
-    """The message of a divergence the states show (a non-finite state, |phi| > pi/2), or None."""
-    bad = ~np.all(np.isfinite(x), axis=1)
-    if bad.any():
-        return f"diverged: the plant state is not finite at t={t[int(np.argmax(bad))]:g} s"
-    fallen = np.abs(x[:, 2]) > PHI_FALLEN
-    if fallen.any():
-        k = int(np.argmax(fallen))
-        return (f"diverged: |phi| = {abs(x[k, 2]):.3g} rad > pi/2 at t={t[k]:g} s (the pendulum fell); "
-                f"at the end |x_d| = {abs(x[-1, 0]):.3g} m, |phi| = {abs(x[-1, 2]):.3g} rad")
-    return None
-
-
 def assess(result: CosimResult) -> CosimResult:
-    """A completed closed-loop run with its status saying how it ended: "diverged" (a non-finite state,
-    |phi| > pi/2, or the controller's Lyapunov value V ending above its start value), "left the box" (the controller's in_box output went false: the T–S model, and the
-    certificate, no longer describe the plant there), else unchanged ("completed"). Results without the
-    plant's state columns, or already stopped, are returned as they are."""
-    names = result.data.dtype.names or ()
-    if result.status != "completed" or any(f"{PLANT}.{n}" not in names for n in STATE_NAMES):
+    """A completed closed-loop run with its status from the judge (:func:`ipoc_cosim.judge.judge` on its log: V
+    is the controller's output, the box its in_box output): "diverged", "left the box", else unchanged
+    ("completed"). Results without the plant's state columns, or already stopped, are returned as they are."""
+    verdict = judge_log(result.data, complete=True) if result.status == "completed" else None
+    if verdict is None or verdict.status == "completed":
         return result
-    t = result.data["time"]
-    x = np.column_stack([result.data[f"{PLANT}.{n}"] for n in STATE_NAMES])
-    why = _state_divergence(t, x)
-    if why is not None:
-        return dataclasses.replace(result, status="diverged", message=why)
-    key_v = f"{CONTROLLER}.V"
-    if key_v in names and len(t) > 1:
-        v = result.data[key_v]
-        if np.isfinite(v[0]) and v[-1] > v[0] + 1e-12:
-            return dataclasses.replace(result, status="diverged", message=(
-                f"diverged: the Lyapunov value V = x'Qx grew from {v[0]:.3g} at t={t[0]:g} s to {v[-1]:.3g} at "
-                f"t={t[-1]:g} s; at the end |x_d| = {abs(x[-1, 0]):.3g} m, |phi| = {abs(x[-1, 2]):.3g} rad"))
-    key = f"{CONTROLLER}.in_box"
-    if key in names:
-        out = result.data[key] < 0.5
-        if out.any():
-            k = int(np.argmax(out))
-            return dataclasses.replace(result, status="left the box", message=(
-                f"left the modelling box at t={t[k]:g} s (phi = {x[k, 2]:.3g} rad, dphi = {x[k, 3]:.3g} rad/s): "
-                f"the T–S certificate does not cover the run from there"))
-    return result
+    if verdict.diverged:
+        message = f"diverged: {verdict.reason}"
+        if verdict.reason.startswith(("|phi|", "the Lyapunov")):
+            message += f"; {_end_state(result.data)}"
+    else:
+        message = f"{verdict.reason}: the T–S certificate does not cover the run from there"
+    return dataclasses.replace(result, status=verdict.status, message=message)

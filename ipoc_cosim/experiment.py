@@ -25,7 +25,8 @@ import numpy as np
 from . import reference
 from .atomic import atomic_write_text, check_output_dir
 from .checks import finite, finite_or_none, fits_memory, positive
-from .closed_loop import PLANT, Diverged, assess, closed_loop_system, diverged_stop, trajectory_columns, x0_parameters
+from .closed_loop import (PLANT, Diverged, assess, closed_loop_system, diverged_stop, judge_log, trajectory_columns,
+                          x0_parameters)
 from .cosim import count_steps, simulate
 from .design import Design
 from .errors import InputError, RunError
@@ -281,7 +282,7 @@ def _run_into(out: Path, variant: str, stop_time: float, step: float, algorithm:
             "metrics": {k: (finite_or_none(v) if isinstance(v, float) else v) for k, v in m.as_dict().items()},
             "paper_reported": REPORTED.get(name),
             "max_deviation_from_reference": {k: compare(cols, r) for k, r in refs.items()},
-            "left_box": bool(np.any(cols.get("in_box", np.ones(1)) < 0.5)),
+            "left_box": judge_log(result.data).left_box,  # the controller's in_box went false (the judge's rule 3)
             # the controller's in_region output: the state stayed in the design's certified set (x0 included)
             "in_certified_set_throughout": bool(np.all(cols["in_region"] > 0.5)) if "in_region" in cols else None,
             "csv": f"{name}.csv", "fmu": str(Path(fmus[name]).relative_to(out)),

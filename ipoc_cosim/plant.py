@@ -44,10 +44,32 @@ def rk4_step_scalar(m0: float, m1: float, l: float, g: float,
     return a, b, c, d
 
 
+#: Most RK4 sub-steps one communication step may take: every plant FMU refuses a step needing more (the pythonfmu
+#: plant in doStep, the native one from the MAX_SUBSTEPS its generated config.h takes from here), and the
+#: commands refuse such a step size before running (:func:`ipoc_cosim.judge.check_substeps`).
+MAX_SUBSTEPS = 100_000
+
+
+def _substep_ratio(h: float, h_max: float) -> float:
+    # the 1e-12 forgives h / h_max landing a rounding above a whole number (5e-3 / 1e-3 = 5.000000000000001)
+    return h / h_max * (1.0 - 1e-12)
+
+
 def substeps(h: float, h_max: float) -> int:
-    """Number of equal RK4 sub-steps so that each is no longer than h_max (s); >= 1."""
-    n = math.ceil(h / h_max * (1.0 - 1e-12))
-    return max(1, n)
+    """Number of equal RK4 sub-steps so that each is no longer than h_max (s): max(1, ceil(h / h_max (1 - 1e-12)))."""
+    return max(1, math.ceil(_substep_ratio(h, h_max)))
+
+
+def substep_refusal(h: float, h_max: float) -> "str | None":
+    """Why a step h (s) with sub-steps of at most h_max (s) is refused (more than MAX_SUBSTEPS of them), one line;
+    None when it is allowed. ceil(q) > MAX_SUBSTEPS exactly when q > MAX_SUBSTEPS (an integer), so the test needs
+    no ceil of a huge or infinite q."""
+    q = _substep_ratio(h, h_max)
+    if q <= MAX_SUBSTEPS:
+        return None
+    n = f"{math.ceil(q):,}" if math.isfinite(q) else "infinitely many"
+    return (f"h = {h!r} s with h_max = {h_max!r} s needs {n} RK4 sub-steps per step "
+            f"(at most {MAX_SUBSTEPS:,})")
 
 
 def rhs(params, x: np.ndarray, u: "np.ndarray | float") -> np.ndarray:

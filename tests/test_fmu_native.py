@@ -640,3 +640,24 @@ def test_model_exchange_call_sequence_and_errors(native_fmus, native_unzipped, d
     finally:
         fmu.fmi2FreeInstance(fmu.component)
         fmu.freeLibrary()
+
+
+@pytest.mark.slow
+def test_both_plants_take_a_step_at_the_sub_step_limit_and_refuse_one_above(open_native, open_fmu):
+    """One limit for both backends (ipoc_cosim/plant.py's MAX_SUBSTEPS; the C plant's from its config.h): a step of
+    exactly MAX_SUBSTEPS sub-steps runs and gives the kernel's rk4_step_scalar bit for bit, one more sub-step fails
+    the step with one line naming h, h_max and the limit."""
+    from ipoc_cosim.plant import MAX_SUBSTEPS
+
+    h, case = 0.01, dict(m0=1.4, m1=0.25, l=0.5, g=9.8, x_d0=0.1, dx_d0=-0.2, phi0=0.3, dphi0=0.4)
+    want = rk4_step_scalar(case["m0"], case["m1"], case["l"], case["g"], (0.1, -0.2, 0.3, 0.4), 2.0, h, MAX_SUBSTEPS)
+    for backend, opener in (("native", open_native), ("pythonfmu", open_fmu)):
+        f = opener("plant").init(h_max=h / MAX_SUBSTEPS, **case)
+        f.set(u=2.0)
+        f.slave.doStep(0.0, h)
+        assert all(_bits(a, b) for a, b in zip(f.get("x_d", "dx_d", "phi", "dphi"), want)), backend
+        g = opener("plant").init(h_max=h / (MAX_SUBSTEPS + 1), **case)
+        expect_error(g.slave.doStep, 0.0, h)
+        msg = g.log_text() if backend == "pythonfmu" else _last_error(g)
+        assert "RK4 sub-steps" in msg and "h = 0.01" in msg and "h_max = 9.9999" in msg, (backend, msg)
+        assert f"{MAX_SUBSTEPS:,}" in msg or f"more than {MAX_SUBSTEPS}" in msg, (backend, msg)

@@ -339,7 +339,7 @@ def test_memory_estimate_refuses_with_the_number():
 
 
 def test_substep_bound():
-    from ipoc_cosim.closed_loop import MAX_SUBSTEPS, check_substeps
+    from ipoc_cosim.judge import MAX_SUBSTEPS, check_substeps
 
     assert check_substeps(1e-3, 1e-3) == 1
     assert check_substeps(1e-3, 1e-3 / MAX_SUBSTEPS) == MAX_SUBSTEPS

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from ipoc_cosim.sweep import SweepSettings, SweepSpec, run_sweep
-from ipoc_cosim.sweep.batch import simulate
+from ipoc_cosim.sweep.batch import simulate_batch
 from ipoc_cosim.sweep.cluster import scheduler_target
 from ipoc_cosim.sweep.evaluate import Job, evaluate_reference
 from ipoc_cosim.sweep.fingerprint import code_hash
@@ -37,7 +37,7 @@ def test_batch_engine_equals_the_scalar_reference(designs, algorithm, h_max):
     pts = spec.points()
     s = SweepSettings(engine="reference", stop=1.0, algorithm=algorithm, h_max=h_max)
     for name, design in designs.items():
-        rows = simulate(design, s, pts)
+        rows = simulate_batch(design, s, pts)
         ref = [evaluate_reference(Job(name, design, s), p) for p in pts]
         assert {r["status"] for r in ref} >= {"ok", "diverged"}
         for a, b in zip(rows, ref):

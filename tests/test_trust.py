@@ -393,8 +393,8 @@ def test_a_changed_guid_fails_validate(fmus, tmp_path, capsys):
 
 # ---- items 14–16, 18: exit codes and messages --------------------------------------------------------------
 
-@pytest.mark.parametrize("x0, needle", [("0,0,2,0", "|phi| = 2 rad > pi/2 at t=0 s"),
-                                        ("0,0,1.5,0", "rad > pi/2 at t=0.0")])
+@pytest.mark.parametrize("x0, needle", [("0,0,2,0", "|phi| = 2 rad > pi/2 at t = 0 s"),
+                                        ("0,0,1.5,0", "rad > pi/2 at t = 0.0")])
 def test_divergence_is_exit_3(x0, needle, fmus, tmp_path, capsys):
     csv = tmp_path / "a.csv"
     code, out, err = cli(capsys, "simulate", fmus["plant"], fmus["theorem2"], f"--x0={x0}", "--stop", "2", "--csv", csv,

@@ -2,7 +2,8 @@
 
 FMI 2.0 co-simulation. Input ``u`` (N, force on the cart); outputs the state ``x_d`` (m), ``dx_d`` (m/s),
 ``phi`` (rad), ``dphi`` (rad/s) at the end of the last step. Each communication step h is integrated with
-n = substeps(h, h_max) classic RK4 sub-steps of length h/n <= h_max, u held constant over the step. The locals
+n = substeps(h, h_max) classic RK4 sub-steps of length h/n <= h_max (at most the kernel's MAX_SUBSTEPS:
+a step needing more fails), u held constant over the step. The locals
 ``der(x_d)`` .. ``der(dphi)`` are eq. (4)'s right-hand side at the current state and the held u.
 
 This file is a template: ``ipoc_cosim.fmu.pythonfmu`` rewrites the build-time configuration block below (the
@@ -60,6 +61,7 @@ class IpocPlant(Fmi2Slave):
         self._rk4 = _plant.rk4_step_scalar
         self._rhs = _plant.rhs_scalar
         self._substeps = _plant.substeps
+        self._substep_refusal = _plant.substep_refusal
         table = cfg["variables"]
         _support.check_layout(self, table, _LAYOUT, N_REAL)
         _support.register_table(self, table)  # self._r: all Real values by value reference
@@ -135,6 +137,9 @@ class IpocPlant(Fmi2Slave):
             if step_size != self._h_last:
                 if not (step_size > 0.0 and step_size - step_size == 0.0):
                     self._fail(f"communication step size must be finite and > 0 s, got {step_size!r}")
+                refusal = self._substep_refusal(step_size, self._h_max)  # more than the kernel's MAX_SUBSTEPS
+                if refusal is not None:
+                    self._fail(f"doStep: {refusal}: use a larger h_max or a smaller step")
                 self._n_last = self._substeps(step_size, self._h_max)
                 self._h_last = step_size
             r = self._r

@@ -58,7 +58,8 @@ def _plant_h_max(system: Any, sets: dict[str, dict[str, Any]]) -> float | None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run the system; print status, final values and (for the closed loop) the metrics; exit 3 if diverged."""
-    from ..closed_loop import PLANT, assess, check_substeps, diverged_stop, trajectory_columns, x0_parameters
+    from ..closed_loop import PLANT, assess, diverged_stop, trajectory_columns, x0_parameters
+    from ..judge import check_substeps
     from ..cosim import CosimError, simulate
     from ..metrics import metrics
 

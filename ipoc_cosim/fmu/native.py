@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
 from ..errors import InputError
+from ..plant import MAX_SUBSTEPS
 from .bundling import PLACEHOLDER_GUID as _PLACEHOLDER_GUID
 from .bundling import native_guid, write_zip
 from .documentation import DOCUMENTATION_FILE, documentation_html
@@ -208,6 +209,8 @@ def config_header(interface: Interface, guid: str, fmi: int = 2) -> bytes:
         f"#define N_STATES {len(states)}",
         f"#define STATE_VR_LIST {', '.join(str(interface.vr(s)) for s in states) or '0'}",
         f"#define DERIVATIVE_VR_LIST {', '.join(str(interface.vr(v.name)) for v in interface.derivatives) or '0'}",
+        *([f"#define MAX_SUBSTEPS {MAX_SUBSTEPS} /* RK4 sub-steps per step at most: ipoc_cosim/plant.py */"]
+          if interface.kind == "plant" else []),
         "",
         "/* log categories (bit numbers of Instance.log_mask), as the modelDescription declares them */",
         f"#define N_LOG_CATEGORIES {len(LOG_CATEGORIES)}",

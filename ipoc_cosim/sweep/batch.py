@@ -17,8 +17,13 @@ buffers allocated once per chunk (:class:`_Scratch`; reallocated, smaller, only 
 a step allocates nothing; the cost per point falls with the chunk's width (numpy's per-call overhead).
 
 The outcome columns are those of :func:`ipoc_cosim.sweep.evaluate.classify`, computed on the fly (no
-trajectory is stored): peaks over the finite samples up to and including the first diverged one, a
-diverged point leaves the arrays at its first diverged sample, and the settling times use the running
+trajectory is stored), with the judge's rules (:mod:`ipoc_cosim.judge`) in vectorised form, its limits
+(:data:`ipoc_cosim.judge.LIMITS`) and its words: rule 1 (a non-finite state or |phi| > phi_fallen) at every
+sample, a diverged point leaving the arrays at its first diverged sample; rule 2 (V(stop) > V(0) + v_growth,
+V by :func:`ipoc_cosim.judge.design_lyapunov`, as the reference engine gives the judge) on the points that
+reach stop; the box rule on the finite samples up to the divergence (tests/test_judge.py: these verdicts
+equal the judge's on the reference engine's trajectories). Peaks are over the finite samples up to and
+including the first diverged one, and the settling times use the running
 peak: the last sample with |s_k| > band * max_(j<=k) |s_j| is the last one with |s_k| > band * max_j |s_j|
 (from the sample where the overall peak is reached on both thresholds are equal, and that sample is
 itself outside the band), so one pass is exact.
@@ -32,11 +37,11 @@ import numpy as np
 
 from ..design import Design
 from ..errors import InputError
+from ..judge import LIMITS, design_lyapunov, fallen_reason, nonfinite_reason, v_growth_reason
 from ..plant import substeps
 from .spec import AXES, SweepSettings
 
-#: |phi| above this (rad): diverged (as :data:`ipoc_cosim.sweep.evaluate.PHI_DIVERGED`).
-PHI_DIVERGED = math.pi / 2
+__all__ = ["simulate_batch"]
 _SINC_SMALL = 1e-4
 
 
@@ -164,7 +169,7 @@ class _Law:
         np.negative(out, out=out)
 
 
-def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> list[dict[str, Any]]:
+def simulate_batch(design: Design, settings: SweepSettings, points: np.ndarray) -> list[dict[str, Any]]:
     """Outcome columns (as :func:`ipoc_cosim.sweep.evaluate.classify`) of every point of one controller.
 
     points: (P, 7) in :data:`AXES` order (phi0, dphi0, x_d0, dx_d0 give x0; m0, m1, l the plant). Returns P
@@ -181,11 +186,13 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
     jacobi = s.algorithm != "gauss-seidel"
     phi_max, dphi_max = float(design.box.phi_max), float(design.box.dphi_max)
     band = s.band
+    phi_fallen = LIMITS.phi_fallen
 
     # working arrays over the live points (diverged points leave them); idx maps them to rows of the result.
     # Each step works in place in preallocated buffers, reallocated (smaller) only when points leave.
     idx = np.arange(P)
     x = np.stack([col["x_d0"], col["dx_d0"], col["phi0"], col["dphi0"]])
+    x0 = x.copy()                     # (4, P): V's start value for the judge's rule 2
     plant = _Plant(col["m0"].copy(), col["m1"].copy(), col["l"].copy(), s.g)
     peak = np.zeros((5, P))           # |x_d|, |dx_d|, |phi|, |dphi|, |u|
     left = np.zeros(P, dtype=bool)
@@ -212,7 +219,7 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
             ax = np.abs(x, out=b.ax)
             np.isfinite(x, out=b.fin4)
             fin = b.fin4.all(axis=0)
-            np.less_equal(ax[2], PHI_DIVERGED, out=b.b1)
+            np.less_equal(ax[2], phi_fallen, out=b.b1)
             bad = ~(fin & b.b1)
             if bad.any():
                 bi = np.nonzero(bad)[0]
@@ -230,8 +237,8 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
                 r_peak[4, rows] = np.where(seen | uf, pk[4], np.nan)
                 r_left[rows] = left_b
                 r_div[rows] = k * h
-                for j, row in enumerate(rows):
-                    r_why[row] = ("non-finite state" if not fb[j] else f"|phi| = {ax[2, bi[j]]:.6g} rad > pi/2")
+                for j, row in enumerate(rows):  # the judge's rule 1 and its words
+                    r_why[row] = nonfinite_reason(k * h) if not fb[j] else fallen_reason(ax[2, bi[j]], k * h)
                 n = len(keep)
                 if not n:
                     idx = idx[keep]
@@ -283,6 +290,11 @@ def simulate(design: Design, settings: SweepSettings, points: np.ndarray) -> lis
         r_final[:, idx] = x
         r_last[:, idx] = last_out
         r_peak_end[:, idx] = peak[[0, 2]]
+        for row in idx:  # the judge's rule 2: V(stop) > V(0) + v_growth, V the design's at the states
+            v0, v1 = design_lyapunov(design, x0[:, row]), design_lyapunov(design, r_final[:, row])
+            if steps > 0 and math.isfinite(v0) and v1 > v0 + LIMITS.v_growth:
+                r_div[row] = steps * h
+                r_why[row] = v_growth_reason(v0, 0.0, v1, steps * h)
     return [_row(i, r_peak, r_left, r_div, r_why, r_final, r_last, r_peak_end, steps, h, s) for i in range(P)]
 
 
@@ -301,7 +313,7 @@ def _row(i: int, peak: np.ndarray, left: np.ndarray, div: np.ndarray, why: np.nd
     row["left_box"] = bool(left[i])
     if math.isfinite(div[i]):
         status = "diverged"
-        message = f"{why[i]} at t = {div[i]:.6g} s"
+        message = why[i]
         row.update(t_diverged=float(div[i]), final_norm=math.inf, settle_xd=math.inf, settle_phi=math.inf)
     else:
         status, message = "ok", ""

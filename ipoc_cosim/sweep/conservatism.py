@@ -27,6 +27,7 @@ import numpy as np
 
 from ..design import Design
 from ..fuzzy_lyapunov import lyapunov
+from ..judge import LIMITS
 from ..plant import rk4_step, substeps
 from ..reference import law
 
@@ -35,7 +36,6 @@ __all__ = ["Conservatism", "conservatism", "entered", "conservatism_lines", "WID
 WIDEN = 1.5
 PHI_LIMIT = 1.5
 DPHI_LIMIT_BOXES = 8.0
-PHI_DIVERGED = math.pi / 2
 
 
 def entered(design: Design, starts: np.ndarray, c: float, stop: float = 10.0, step: float = 1e-3,
@@ -55,7 +55,7 @@ def entered(design: Design, starts: np.ndarray, c: float, stop: float = 10.0, st
         with np.errstate(all="ignore"):
             xl = rk4_step(design.params, xl, u_of(xl), step, nsub)
         x[live] = xl
-        ok = np.all(np.isfinite(xl), axis=1) & (np.abs(xl[:, 2]) < PHI_DIVERGED)
+        ok = np.all(np.isfinite(xl), axis=1) & (np.abs(xl[:, 2]) <= LIMITS.phi_fallen)  # the judge's rule 1
         now = np.zeros(len(live), bool)
         now[ok] = lyapunov(xl[ok], Za, Zb, design.bounds) <= c
         inside[live[now]] = True

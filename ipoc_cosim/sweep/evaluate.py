@@ -3,13 +3,16 @@
 Definitions (each point is one controller from one initial state x0 = (x_d0, dx_d0, phi0, dphi0) on a
 plant with masses m0, m1 and length l; the controller keeps its design model):
 
-* **diverged**: at some communication point t_k the logged state is non-finite or |phi(t_k)| > pi/2
-  (the pendulum left the upper half-plane). ``t_diverged`` is the first such t_k (s). A run that an FMU
-  stops (e.g. the plant FMU refusing a non-finite state) counts as diverged when its log up to the
-  failure meets this criterion.
-* **fmu_error**: an FMU stopped the co-simulation (CosimError) and the log up to the failure does not
-  meet the divergence criterion; ``message`` holds the error.
-* **ok**: the run reached ``stop`` without diverging.
+* The judge (:mod:`ipoc_cosim.judge`, the rules and limits of ``run`` and ``simulate``) gives each run its
+  verdict: **diverged** when at some communication point t_k the logged state is non-finite or |phi(t_k)| >
+  pi/2 (the pendulum left the upper half-plane; ``t_diverged`` is the first such t_k, s), when the plant FMU
+  stopped the run because its state became non-finite (``t_diverged``: the start of that step), or when the run
+  completed with the Lyapunov value V ending above its start value (``t_diverged`` = stop; V is the controller
+  FMU's output on the FMU engine, the design's V at the states on the others,
+  :func:`ipoc_cosim.judge.design_lyapunov`).
+* **fmu_error**: an FMU stopped the co-simulation (CosimError) and the judge does not call the run diverged;
+  ``message`` holds the error.
+* **ok**: the run reached ``stop`` without diverging (the judge's "completed" or "left the box").
 * A Ctrl-C is never a result: :func:`run_batch` raises KeyboardInterrupt, also when the interrupt landed
   in an FMU's Python code (pythonfmu catches it and fails the step with fmi2Fatal; :meth:`Master.run`
   still reports it as CosimInterrupted, see :func:`ipoc_cosim.signals.sigint_watch`).
@@ -19,8 +22,8 @@ plant with masses m0, m1 and length l; the controller keeps its design model):
   each engine stops); ``exceeds_track``: peak_xd > track_limit.
 * settle_xd, settle_phi (s): :func:`ipoc_cosim.metrics.settling_time` (inf: not settled at stop) for ok
   points; inf for diverged ones; NaN after an FMU error.
-* **left_box**: some finite logged state (up to the divergence) is outside the design's modelling box, or (FMU engine) the
-  controller FMU's ``in_box`` output was false at some communication point.
+* **left_box**: the judge's box rule: some finite logged state (up to the divergence) is outside the design's
+  modelling box, or (FMU engine) the controller FMU's ``in_box`` output was false at some communication point.
 * V0 = x0^T Q x0 with the design's Lyapunov matrix Q (for a T–S design, V0 <= c* of
   :func:`ipoc_cosim.sweep.region.certified_region` puts x0 in the certified region; not for LQR).
 
@@ -52,16 +55,15 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-from ..closed_loop import CONTROLLER, PLANT, closed_loop_system
+from ..closed_loop import CONTROLLER, PLANT, closed_loop_system, plant_blew_up
 from ..cosim import CosimError, CosimInterrupted, Master
 from ..design import Design
 from ..errors import InputError, RunError, one_line
+from ..judge import design_lyapunov, judge
 from ..params import STATE_NAMES, Params
 from .._compat import pythonfmu as pythonfmu_compat
 from .spec import AXES, STATUSES, SweepSettings  # noqa: F401 — STATUSES re-exported here
 
-#: |phi| above this (rad) at any communication point: diverged.
-PHI_DIVERGED = math.pi / 2
 #: Longest message stored per point (characters).
 MESSAGE_MAX = 400
 
@@ -87,21 +89,25 @@ def fmu_key(data: bytes) -> str:
 
 # ---- classification ---------------------------------------------------------------------------------
 def classify(t: np.ndarray, x: np.ndarray, u: np.ndarray, design: Design, settings: SweepSettings,
-             in_box: np.ndarray | None = None, error: str | None = None) -> dict[str, Any]:
-    """The outcome columns of one run (see the module docstring).
+             in_box: np.ndarray | None = None, error: str | None = None,
+             lyapunov: "tuple[float, float] | None" = None, blew_up_at: float | None = None) -> dict[str, Any]:
+    """The outcome columns of one run (see the module docstring), from the judge's verdict
+    (:func:`ipoc_cosim.judge.judge`).
 
     t (N,) s; x (N, 4) states; u (N,) N; in_box (N,) the controller's flag (or None); error: the message
-    of the CosimError that stopped the run early (None: it completed). N may be 0 after an early error.
+    of the CosimError that stopped the run early (None: it completed); lyapunov: V at the first and the last
+    sample (the controller's, or :func:`ipoc_cosim.judge.design_lyapunov`; None: V is not judged); blew_up_at
+    (s): the plant stopped the run on a non-finite state in the step from then. N may be 0 after an early
+    error.
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float).reshape(-1, 4)
     u = np.asarray(u, dtype=float)
-    finite = np.all(np.isfinite(x), axis=1)
-    with np.errstate(invalid="ignore"):
-        bad = ~finite | (np.abs(x[:, 2]) > PHI_DIVERGED)
-    k = int(np.argmax(bad)) if bad.any() else len(t) - 1
-    upto = slice(0, k + 1)  # a diverged run is judged up to its first diverged sample
-    xf = x[upto][finite[upto]]
+    verdict = judge(t, x, lyapunov=lyapunov, in_box=in_box, box=design.box, complete=error is None,
+                    blew_up_at=blew_up_at)
+    upto = verdict.judged(len(t))  # a diverged run is judged up to its first diverged sample
+    xu = x[upto]
+    xf = xu[np.all(np.isfinite(xu), axis=1)]
     uf = u[upto][np.isfinite(u[upto])]
 
     def peak(a: np.ndarray) -> float:
@@ -111,15 +117,11 @@ def classify(t: np.ndarray, x: np.ndarray, u: np.ndarray, design: Design, settin
         "peak_xd": peak(xf[:, 0]), "peak_u": peak(uf), "peak_phi": peak(xf[:, 2]), "peak_dphi": peak(xf[:, 3]),
     }
     row["exceeds_track"] = bool(row["peak_xd"] > settings.track_limit)
-    left = bool(np.any(~design.box.contains(xf))) if xf.size else False
-    if in_box is not None and len(in_box):
-        left = left or bool(np.any(np.asarray(in_box, dtype=float)[upto] < 0.5))
-    row["left_box"] = left
-    if bad.any():
+    row["left_box"] = verdict.left_box
+    if verdict.diverged:
         status = "diverged"
-        why = "non-finite state" if not finite[k] else f"|phi| = {abs(x[k, 2]):.6g} rad > pi/2"
-        message = f"{why} at t = {t[k]:.6g} s" + (f"; {error}" if error else "")
-        row.update(t_diverged=float(t[k]), final_norm=math.inf, settle_xd=math.inf, settle_phi=math.inf)
+        message = verdict.reason + (f"; {error}" if error else "")
+        row.update(t_diverged=verdict.t_diverged, final_norm=math.inf, settle_xd=math.inf, settle_phi=math.inf)
     elif error is not None:
         status, message = "fmu_error", error
         row.update(t_diverged=math.nan, final_norm=math.nan, settle_xd=math.nan, settle_phi=math.nan)
@@ -134,6 +136,12 @@ def classify(t: np.ndarray, x: np.ndarray, u: np.ndarray, design: Design, settin
     row["stabilised"] = bool(status == "ok" and row["final_norm"] <= settings.tol)
     row["message"] = one_line(message, MESSAGE_MAX)
     return row
+
+
+def end_lyapunov(design: Design, x: np.ndarray) -> "tuple[float, float] | None":
+    """V of the design at the first and the last of the states x (N, 4) (None when N is 0), for the judge's rule
+    2 on an engine without a controller FMU."""
+    return (design_lyapunov(design, x[0]), design_lyapunov(design, x[-1])) if len(x) else None
 
 
 def lyapunov_v0(design: Design, point: Sequence[float]) -> float:
@@ -287,7 +295,7 @@ def evaluate_fmu(master: Master, job: Job, point: Sequence[float]) -> dict[str, 
     """Outcome columns of one point co-simulated by ``master`` (plant instance "plant", controller
     "controller"). A CosimError is recorded (diverged or fmu_error); Ctrl-C propagates."""
     p = dict(zip(AXES, (float(v) for v in point)))
-    error = None
+    error, blew_up_at = None, None
     try:
         result = master.run(job.settings.stop, parameters={"plant": _plant_parameters(p, job.settings)},
                             progress=False)
@@ -295,14 +303,15 @@ def evaluate_fmu(master: Master, job: Job, point: Sequence[float]) -> dict[str, 
     except CosimInterrupted:
         raise
     except CosimError as exc:
-        error = str(exc)
+        error, blew_up_at = str(exc), plant_blew_up(exc)
         data = exc.result.data if exc.result is not None else None
     if data is None or len(data) == 0:
         return classify(np.empty(0), np.empty((0, 4)), np.empty(0), job.design, job.settings, None,
-                        error or "no data")
+                        error or "no data", blew_up_at=blew_up_at)
     x = np.column_stack([np.asarray(data[f"{PLANT}.{n}"], dtype=float) for n in STATE_NAMES])
+    v = data[f"{CONTROLLER}.V"]
     return classify(data["time"], x, data[f"{CONTROLLER}.u"], job.design, job.settings,
-                    data[f"{CONTROLLER}.in_box"], error)
+                    data[f"{CONTROLLER}.in_box"], error, lyapunov=(v[0], v[-1]), blew_up_at=blew_up_at)
 
 
 def evaluate_reference(job: Job, point: Sequence[float]) -> dict[str, Any]:
@@ -315,7 +324,7 @@ def evaluate_reference(job: Job, point: Sequence[float]) -> dict[str, Any]:
     plant = Params(m0=p["m0"], m1=p["m1"], l=p["l"], g=s.g)
     x0 = (p["x_d0"], p["dx_d0"], p["phi0"], p["dphi0"])
     traj = sampled(plant, job.design, x0, s.stop, s.step, semantics=s.algorithm, h_max=s.h_max)
-    return classify(traj.t, traj.x, traj.u, job.design, s)
+    return classify(traj.t, traj.x, traj.u, job.design, s, lyapunov=end_lyapunov(job.design, traj.x))
 
 
 def _base_row(job: Job, pid: int, point: Sequence[float]) -> dict[str, Any]:
@@ -349,10 +358,10 @@ def run_batch(job: Job, ids: Sequence[int], points: np.ndarray, plant_fmu: bytes
     :func:`ipoc_cosim.sweep.probe.run_task`) propagate."""
     points = np.asarray(points, dtype=float).reshape(-1, len(AXES))
     if job.settings.engine == "batch":
-        from .batch import simulate
+        from .batch import simulate_batch
 
         try:
-            outcomes = simulate(job.design, job.settings, points)
+            outcomes = simulate_batch(job.design, job.settings, points)
         except ImportError:  # the worker's environment, not the points (see probe.run_task)
             raise
         except Exception as exc:  # noqa: BLE001 — reported with the batch's first point

@@ -39,6 +39,7 @@ from .. import numbers
 from ..checks import finite, positive
 from ..cosim.system import check_algorithm
 from ..errors import InputError
+from ..judge import check_substeps
 AXES: tuple[str, ...] = ("phi0", "dphi0", "x_d0", "dx_d0", "m0", "m1", "l")
 UNITS: dict[str, str] = {"phi0": "rad", "dphi0": "rad/s", "x_d0": "m", "dx_d0": "m/s", "m0": "kg", "m1": "kg",
                          "l": "m"}
@@ -265,6 +266,7 @@ class SweepSettings:
                              f"({ratio:.6g} steps); choose a step giving a whole number of steps")
         if round(ratio) > 100_000_000:
             raise InputError(f"--stop/--step gives {round(ratio)} steps per point; at most 1e8 are allowed")
+        check_substeps(self.step, self.h_max, "--h-max")  # the plant FMUs' sub-step limit, before any point
 
     @property
     def steps(self) -> int:

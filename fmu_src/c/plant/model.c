@@ -14,8 +14,11 @@
 
 #include "model.h"
 
-/* Most sub-steps one communication step may take (beyond: fmi2Error, h_max is far too small for h). */
-#define MAX_SUBSTEPS 1e7
+/* MAX_SUBSTEPS, the most sub-steps one communication step may take (beyond: fmi2Error, h_max is far too small
+ * for h), comes from config.h, generated from ipoc_cosim/plant.py's MAX_SUBSTEPS (one number for every plant). */
+#ifndef MAX_SUBSTEPS
+#error "config.h defines no MAX_SUBSTEPS: regenerate the sources with ipoc_cosim.fmu.native"
+#endif
 
 enum { STALE_DERIVATIVES = 1u };
 
@@ -103,10 +106,10 @@ fmi2Status model_do_step(Instance *inst, double t, double h)
     double *r = inst->r;
     const double m0 = r[VR_m0], m1 = r[VR_m1], l = r[VR_l], g = r[VR_g], u = r[VR_u];
     const double q = ceil(h / r[VR_h_max] * (1.0 - 1e-12));
-    if (q > MAX_SUBSTEPS)
+    if (q > (double)MAX_SUBSTEPS)
         return instance_fail(inst, "fmi2DoStep: the step h = %.17g s needs %.17g RK4 sub-steps of at most "
                              "h_max = %.17g s (more than %.0f): use a larger h_max or a smaller step", h, q,
-                             r[VR_h_max], MAX_SUBSTEPS);
+                             r[VR_h_max], (double)MAX_SUBSTEPS);
     const long n = q < 1.0 ? 1 : (long)q;
     /* rk4_step_scalar of ipoc_cosim/plant.py */
     const double dt = h / (double)n;
