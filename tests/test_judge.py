@@ -152,3 +152,18 @@ def test_a_step_at_the_limit_passes_and_one_above_is_refused(h):
 def test_a_sweep_refuses_too_many_sub_steps_before_any_point():
     with pytest.raises(InputError, match=r"^--h-max: h = 0\.001 s with h_max = 1e-09 s needs 1,000,000 RK4"):
         SweepSettings(h_max=1e-9)
+
+
+def test_the_docs_state_the_limit_the_kernel_has():
+    """Every statement of the limit in the docs is MAX_SUBSTEPS, and errors.md quotes the pre-run refusal as
+    check_substeps words it."""
+    limit = f"{MAX_SUBSTEPS:,}"
+    for doc in ("errors.md", "native-fmus.md", "sweeps.md"):
+        text = " ".join((ROOT / "docs" / doc).read_text(encoding="utf-8").split())
+        stated = re.findall(r"more than (?:the plant's )?([\d,]+) RK4 sub-steps|\(at most ([\d,]+)\)|plant\.py`, ([\d,]+)",
+                            text)
+        assert stated and {n for group in stated for n in group if n} == {limit}, (doc, stated)
+    with pytest.raises(InputError) as refused:
+        check_substeps(1e-3, 1e-9, "plant.h_max")
+    errors_md = " ".join((ROOT / "docs" / "errors.md").read_text(encoding="utf-8").split())
+    assert f"`{refused.value}`" in errors_md
