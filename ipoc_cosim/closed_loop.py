@@ -101,9 +101,10 @@ def diverged_stop(error: BaseException) -> Diverged | None:
     if not isinstance(error, CosimError) or isinstance(error, KeyboardInterrupt) or error.result is None:
         return None
     stopped = error.result
-    verdict = judge_log(stopped.data, complete=False, blew_up_at=plant_blew_up(error))
-    if verdict is None and plant_blew_up(error) is not None:  # no state columns logged: the plant's word alone
-        verdict = judge(np.zeros(1), np.zeros((1, 4)), blew_up_at=plant_blew_up(error))
+    blew_up_at = plant_blew_up(error)
+    verdict = judge_log(stopped.data, complete=False, blew_up_at=blew_up_at)
+    if verdict is None and blew_up_at is not None:  # no state columns logged: the plant's word alone
+        verdict = judge(np.empty(0), np.empty((0, 4)), complete=False, blew_up_at=blew_up_at)
     if verdict is None or not verdict.diverged:
         return None
     message = f"diverged: {verdict.reason}; the run then stopped: {error}"
@@ -119,7 +120,7 @@ def assess(result: CosimResult) -> CosimResult:
         return result
     if verdict.diverged:
         message = f"diverged: {verdict.reason}"
-        if verdict.reason.startswith(("|phi|", "the Lyapunov")):
+        if verdict.rule in ("fallen", "V grew"):
             message += f"; {_end_state(result.data)}"
     else:
         message = f"{verdict.reason}: the T–S certificate does not cover the run from there"

@@ -55,13 +55,15 @@ LIMITS = Limits()
 
 @dataclass(frozen=True)
 class Verdict:
-    """How one run ended. status: "completed", "diverged" or "left the box"; reason: one line ("" when
+    """How one run ended. status: "completed", "diverged" or "left the box"; rule: the rule that gave it
+    ("non-finite", "fallen", "blew up", "V grew", "box"; None when completed); reason: one line ("" when
     completed); k: the sample the divergence was found at (the first bad state, the last sample for V's growth
     or a blown-up plant), None when not diverged; t_diverged (s): t[k] (the failed step's start for a blown-up
     plant), NaN when not diverged; left_box: rule 3 held on the samples up to k; k_box: the first sample outside
     the box (None: none)."""
 
     status: str
+    rule: str | None
     reason: str
     k: int | None
     t_diverged: float
@@ -111,21 +113,22 @@ def judge(t: np.ndarray, x: np.ndarray, *, lyapunov: "tuple[float, float] | None
     with np.errstate(invalid="ignore"):
         bad = ~finite | (np.abs(x[:, 2]) > limits.phi_fallen)
     k: int | None = None
-    reason = ""
+    rule, reason = None, ""
     t_div = math.nan
     if bad.any():
         k = int(np.argmax(bad))
         t_div = float(t[k])
+        rule = "non-finite" if not finite[k] else "fallen"
         reason = nonfinite_reason(t_div) if not finite[k] else fallen_reason(x[k, 2], t_div)
     elif blew_up_at is not None:
-        k, t_div = n - 1, float(blew_up_at)
+        k, t_div, rule = (n - 1 if n else None), float(blew_up_at), "blew up"
         reason = f"the plant state became non-finite in the step from t = {t_div:.6g} s"
     elif complete and lyapunov is not None and n > 1:
         v0, v1 = float(lyapunov[0]), float(lyapunov[1])
         if math.isfinite(v0) and v1 > v0 + limits.v_growth:
-            k, t_div = n - 1, float(t[-1])
+            k, t_div, rule = n - 1, float(t[-1]), "V grew"
             reason = v_growth_reason(v0, float(t[0]), v1, t_div)
-    upto = n if k is None else max(k + 1, 0)
+    upto = n if k is None else k + 1
     out = np.zeros(n, dtype=bool)
     if box is not None:
         with np.errstate(invalid="ignore"):
@@ -134,14 +137,14 @@ def judge(t: np.ndarray, x: np.ndarray, *, lyapunov: "tuple[float, float] | None
         out |= np.asarray(in_box, dtype=float) < 0.5
     out[upto:] = False
     k_box = int(np.argmax(out)) if out.any() else None
-    if k is not None:
+    if rule is not None:
         status = "diverged"
     elif k_box is not None:
-        status = "left the box"
+        status, rule = "left the box", "box"
         reason = box_reason(float(t[k_box]), float(x[k_box, 2]), float(x[k_box, 3]))
     else:
         status = "completed"
-    return Verdict(status, reason, k, t_div, k_box is not None, k_box)
+    return Verdict(status, rule, reason, k, t_div, k_box is not None, k_box)
 
 
 def design_lyapunov(design: Any, x: "np.ndarray | tuple[float, ...]") -> float:

@@ -35,19 +35,20 @@ def _run(phis, dphis=None):
 def test_a_run_inside_the_box_with_v_falling_is_completed():
     t, x = _run([0.5, 0.4, 0.2, 0.1])
     v = judge(t, x, lyapunov=(2.0, 0.1), in_box=np.ones(4), box=BOX)
-    assert (v.status, v.reason, v.k, v.left_box, v.k_box) == ("completed", "", None, False, None)
+    assert (v.status, v.rule, v.reason, v.k, v.left_box, v.k_box) == ("completed", None, "", None, False, None)
     assert math.isnan(v.t_diverged) and v.judged(4) == slice(0, 4)
 
 
 def test_rule_1_the_first_fallen_or_non_finite_sample():
     t, x = _run([0.5, 1.2, 1.6, 2.0, np.nan])
     v = judge(t, x, box=BOX)
-    assert v.status == "diverged" and v.k == 2 and v.t_diverged == t[2]
+    assert (v.status, v.rule, v.k, v.t_diverged) == ("diverged", "fallen", 2, t[2])
     assert v.reason == "|phi| = 1.6 rad > pi/2 at t = 0.2 s"
     assert v.left_box and v.k_box == 1 and v.judged(5) == slice(0, 3)   # 1.2 > phi_max before the fall
     t, x = _run([0.1, 0.2, np.nan, 0.3])
     v = judge(t, x, box=BOX)
-    assert v.status == "diverged" and v.k == 2 and v.reason == "non-finite state at t = 0.2 s" and not v.left_box
+    assert (v.status, v.rule, v.k, v.left_box) == ("diverged", "non-finite", 2, False)
+    assert v.reason == "non-finite state at t = 0.2 s"
     t, x = _run([0.1, math.pi / 2])                                       # pi/2 itself has not fallen
     assert judge(t, x).status == "completed"
     t, x = _run([0.1, math.nextafter(math.pi / 2, 4.0)])
@@ -57,7 +58,7 @@ def test_rule_1_the_first_fallen_or_non_finite_sample():
 def test_rule_1_a_plant_that_stopped_on_a_non_finite_state():
     t, x = _run([0.1, 0.3, 0.6])
     v = judge(t, x, complete=False, blew_up_at=0.2)
-    assert v.status == "diverged" and v.t_diverged == 0.2 and v.k == 2
+    assert (v.status, v.rule, v.t_diverged, v.k) == ("diverged", "blew up", 0.2, 2)
     assert v.reason == "the plant state became non-finite in the step from t = 0.2 s"
     assert judge(t, x, complete=False).status == "completed"              # cut for another reason: not judged
 
@@ -66,7 +67,7 @@ def test_rule_2_v_ending_above_its_start():
     t, x = _run([0.1, 0.2, 0.1])
     g = LIMITS.v_growth
     v = judge(t, x, lyapunov=(1.0, 1.0 + 4 * g))
-    assert v.status == "diverged" and v.k == 2 and v.t_diverged == t[-1]
+    assert (v.status, v.rule, v.k, v.t_diverged) == ("diverged", "V grew", 2, t[-1])
     assert v.reason.startswith("the Lyapunov value V grew from 1 at t = 0 s to 1 at t = 0.2 s")
     assert judge(t, x, lyapunov=(1.0, 1.0 + g / 4)).status == "completed"   # within v_growth
     assert judge(t, x, lyapunov=(1.0, 5.0), complete=False).status == "completed"  # a cut run: V not judged
@@ -93,6 +94,8 @@ def test_rule_3_the_box_from_the_states_or_the_controllers_flag():
 def test_no_samples():
     v = judge(np.empty(0), np.empty((0, 4)), complete=False, box=BOX)
     assert v.status == "completed" and not v.left_box
+    v = judge(np.empty(0), np.empty((0, 4)), complete=False, blew_up_at=1.5)   # the plant's word alone
+    assert (v.status, v.rule, v.k, v.t_diverged, v.judged(0)) == ("diverged", "blew up", None, 1.5, slice(0, 0))
 
 
 def test_batch_verdicts_equal_the_scalar_judge_on_the_reference_trajectories(designs):
@@ -118,8 +121,8 @@ def test_batch_verdicts_equal_the_scalar_judge_on_the_reference_trajectories(des
             assert row["left_box"] == v.left_box, (name, p, v)
             assert row["message"] == (v.reason if v.diverged else ""), (name, p)
             assert (math.isnan(row["t_diverged"]) and math.isnan(v.t_diverged)) or row["t_diverged"] == v.t_diverged
-            seen.add(v.status if not v.diverged else v.reason.split(" ")[0 if v.reason[0] == "|" else 1])
-    assert seen >= {"completed", "left the box", "|phi|", "Lyapunov"}, seen
+            seen.add(v.rule)
+    assert seen >= {None, "box", "fallen", "V grew"}, seen
 
 
 # ---- the sub-step limit: one number, one formula ----------------------------------------------------------
