@@ -3,7 +3,7 @@
 An FMU is ``fmu_src/c/fmi2_glue.c`` (every fmi2* function, shared), ``fmu_src/c/<kind>/model.c`` (the model's
 equations), ``model.h``/``fp_strict.h``, and a ``config.h`` generated here from the :class:`~.interface.Interface`
 (GUID, model identifier, the variable table with the baked-in start values, one ``VR_<name>`` per variable, the
-Model Exchange state vector). The FMU ships those sources (with ``buildDescription.xml`` and the FMI 2.0 type
+Model Exchange state vector; the plant's also ``MAX_SUBSTEPS``, :data:`ipoc_cosim.plant.MAX_SUBSTEPS`). The FMU ships those sources (with ``buildDescription.xml`` and the FMI 2.0 type
 headers from fmpy) and one binary per platform (:mod:`.platforms`: linux64, win64, aarch64-linux): this machine's
 built by ``fmpy.build.build_platform_binary`` (CMake), the others by their cross compiler from the same sources.
 Same interface, same bytes: the GUID is derived from the content and the archive is written reproducibly.
