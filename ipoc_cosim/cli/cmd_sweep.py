@@ -24,8 +24,8 @@ axes: a value '0.3', a list '0.8,1.0,1.2', a grid range 'LO:HI:N' (N values, end
 --phi0=-pi/3:pi/3:15. Every controller runs on the same points; the plant gets each point's m0, m1, l
 while the controllers keep their design model.
 
-per point: status ok / diverged (non-finite state or |phi| > pi/2 at some communication point) /
-fmu_error; stabilised (ok and max|x(stop)| <= --tol); peak |x_d| vs --track-limit, peak |u|, settling
+per point: status ok / diverged (as run and simulate judge it: a non-finite state or |phi| > pi/2 at
+some communication point, or V ending above its start) / fmu_error; stabilised (ok and max|x(stop)| <= --tol); peak |x_d| vs --track-limit, peak |u|, settling
 times of x_d and phi, left_box, V0 = x0'Qx0. Output in --out: sweep_results.csv (+ .parquet with pyarrow),
 sweep_settings.json, sweep_journal.csv (finished points; rerunning the same command resumes) and
 sweep_heatmap.png (a panel per controller over (phi0, dphi0); for the T-S designs the outline of the
