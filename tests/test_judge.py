@@ -170,3 +170,25 @@ def test_the_docs_state_the_limit_the_kernel_has():
         check_substeps(1e-3, 1e-9, "plant.h_max")
     errors_md = " ".join((ROOT / "docs" / "errors.md").read_text(encoding="utf-8").split())
     assert f"`{refused.value}`" in errors_md
+
+
+def test_a_sweep_point_whose_plant_blew_up_is_diverged_as_in_run(designs):
+    """The FMU engine's classify gets the plant's word (closed_loop.plant_blew_up) as run's diverged_stop does:
+    a plant that stopped on a non-finite state is diverged at the start of that step, not an fmu_error; another
+    instance's failure, or another message, stays an fmu_error."""
+    from ipoc_cosim.closed_loop import plant_blew_up
+    from ipoc_cosim.cosim import CosimError
+    from ipoc_cosim.sweep.evaluate import classify
+
+    says = "plant failed at t=0.2 s: the state became non-finite in the step from t = 0.2 s"
+    blown = CosimError(says, instance="plant", time=0.2, status="fmi2DoStep returned fmi2Error")
+    other = CosimError("controller failed at t=0.2 s: V is not finite", instance="controller", time=0.2, status="x")
+    assert plant_blew_up(blown) == 0.2 and plant_blew_up(other) is None
+    assert plant_blew_up(CosimError("plant failed: m0 must be > 0", instance="plant", time=0.0, status="x")) is None
+    t, x = _run([0.1, 0.2, 0.3])
+    s = SweepSettings(engine="fmu", stop=0.2, step=0.1)
+    row = classify(t, x, np.zeros(3), designs["lqr"], s, error=str(blown), blew_up_at=plant_blew_up(blown))
+    assert (row["status"], row["t_diverged"], row["stabilised"]) == ("diverged", 0.2, False)
+    assert row["message"] == f"the plant state became non-finite in the step from t = 0.2 s; {says}"
+    row = classify(t, x, np.zeros(3), designs["lqr"], s, error=str(other), blew_up_at=plant_blew_up(other))
+    assert row["status"] == "fmu_error" and math.isnan(row["t_diverged"])
