@@ -3,7 +3,7 @@
 An FMI 2.0 FMU is ``fmu_src/c/fmi2_glue.c`` (every fmi2* function, shared; FMI 3.0: ``fmi3_glue.c``),
 ``fmu_src/c/<kind>/model.c`` (the model's equations), ``model.h``/``fp_strict.h``, and a ``config.h`` generated
 here from the :class:`~.interface.Interface` (GUID, model identifier, the variable table with the baked-in start
-values, one ``VR_<name>`` per variable, the Model Exchange state vector). The FMU ships those sources (with ``buildDescription.xml`` and the FMI 2.0 type
+values, one ``VR_<name>`` per variable, the Model Exchange state vector; the plant's also ``MAX_SUBSTEPS``, :data:`ipoc_cosim.plant.MAX_SUBSTEPS`). The FMU ships those sources (with ``buildDescription.xml`` and the FMI 2.0 type
 headers from fmpy) and one binary per platform (:mod:`.platforms`: linux64, win64, aarch64-linux): this machine's
 built by ``fmpy.build.build_platform_binary`` (CMake), the others by their cross compiler from the same sources.
 Same interface, same bytes: the GUID is derived from the content and the archive is written reproducibly.
@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
 from ..errors import FmuBuildError, InputError
+from ..plant import MAX_SUBSTEPS
 from ..version import package_version
 from .bundling import PLACEHOLDER_GUID, native_guid, write_zip
 from .documentation import DOCUMENTATION_FILE, documentation_html
@@ -207,6 +208,8 @@ def config_header(interface: Interface, guid: str, fmi: int = 2) -> bytes:
         f"#define N_STATES {len(states)}",
         f"#define STATE_VR_LIST {', '.join(str(interface.vr(s)) for s in states) or '0'}",
         f"#define DERIVATIVE_VR_LIST {', '.join(str(interface.vr(v.name)) for v in interface.derivatives) or '0'}",
+        *([f"#define MAX_SUBSTEPS {MAX_SUBSTEPS} /* RK4 sub-steps per step at most: ipoc_cosim/plant.py */"]
+          if interface.kind == "plant" else []),
         "",
         "/* log categories (bit numbers of Instance.log_mask), as the modelDescription declares them */",
         f"#define N_LOG_CATEGORIES {len(LOG_CATEGORIES)}",
