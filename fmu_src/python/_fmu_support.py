@@ -32,7 +32,7 @@ import json
 import os
 import sys
 from types import ModuleType
-from typing import Any, Callable, Mapping, NoReturn, Sequence
+from typing import Any, Callable, NoReturn, Sequence
 
 from pythonfmu import Boolean, Fmi2Slave, Real, String
 from pythonfmu.default_experiment import DefaultExperiment
@@ -125,18 +125,18 @@ def register_table(slave: Fmi2Slave, table: Sequence[Sequence[Any]]) -> None:
     slave._n_real, slave._n_bool = len(slave._r), len(slave._b)
 
 
-def check_layout(slave: Fmi2Slave, table: Sequence[Sequence[Any]], expected: Mapping[int, str],
-                 n_real: int | None = None) -> None:
-    """Raise ValueError unless the table names the variable ``expected[vr]`` at each value reference the slave's
-    code relies on, and has ``n_real`` Reals if given (a template and an interface table that drifted apart)."""
-    bad = [(vr, name, table[vr][0] if vr < len(table) else None) for vr, name in expected.items()
-           if vr >= len(table) or table[vr][0] != name]
-    reals = sum(1 for row in table if row[1] == "Real")
-    if n_real is not None and reals != n_real:
-        bad.append(("number of Reals", n_real, reals))
+def value_references(slave: Fmi2Slave, table: Sequence[Sequence[Any]], **needed: Sequence[str]) -> dict[str, int]:
+    """Name -> value reference (row index) of every variable of the interface table, the one place value
+    references are written. ``needed`` maps a type ("Real", "Boolean", "String") to the names of that type the
+    slave's code reads; ValueError if one is missing or has another type (a template and a table that drifted
+    apart)."""
+    vr = {row[0]: i for i, row in enumerate(table)}
+    bad = [(name, kind, table[vr[name]][1] if name in vr else None) for kind, names in needed.items()
+           for name in names if name not in vr or table[vr[name]][1] != kind]
     if bad:
-        raise ValueError(f"{slave.modelName}: the interface table does not match the slave's value references "
-                         f"(vr, expected, found): {bad[:5]}")
+        raise ValueError(f"{slave.modelName}: the interface table lacks variables the slave reads "
+                         f"(name, type expected, type found): {bad[:5]}")
+    return vr
 
 
 # ---- errors -----------------------------------------------------------------------------------------------

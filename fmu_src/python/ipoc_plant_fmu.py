@@ -9,15 +9,19 @@ This file is a template: ``ipoc_cosim.fmu.pythonfmu`` rewrites the build-time co
 names of the kernel package and of the support module bundled in the FMU's resources, and the interface table
 of ``ipoc_cosim.fmu.interface`` as JSON: names, causalities, start values) and saves the result under a module
 name unique to its content. The placeholder CONFIG holds no table: only the builder's rendering can be
-instantiated. The value-reference constants below are checked against the table at instantiation.
+instantiated. No value reference is written here: the slave looks each variable up by name in the table (the
+state, initial-state and der() vectors by the element names the builder lists in ``vectors``), once, at
+instantiation.
 
 Performance: the FMI wrapper calls ``get_real``, ``set_real`` and ``do_step`` once per macro step, so these
-are plain-float list code (no per-call dicts, no numpy); parameters are cached on set.
+are plain-float list code (no per-call dicts, no numpy; the value references they use are instance attributes
+and ``operator.itemgetter`` tuples made at instantiation); parameters are cached on set.
 Errors and FMI state: see the support module (``fmu_src/python/_fmu_support.py``): every error is logged through
 pythonfmu's logger, then raised (fmi2Fatal); the instance then refuses every further step, and no error
 crashes the host. No module-level mutable state: everything lives on the instance.
 """
 import importlib
+from operator import itemgetter
 from types import MappingProxyType
 
 from pythonfmu import Fmi2Slave
@@ -31,16 +35,8 @@ CONFIG = "{}"
 _support = importlib.import_module(SUPPORT)
 _plant = _support.import_kernel(KERNELS, "plant", __file__)
 
-#: Value references (0-based, the interface table's order) of the Real variables.
-U, X_D, DX_D, PHI, DPHI, M0, M1, L, G, X_D0, DX_D0, PHI0, DPHI0, H_MAX, DER_X_D, DER_DX_D, DER_PHI, DER_DPHI = range(18)
-N_REAL = 18
-_LAYOUT = MappingProxyType(dict(enumerate(
-    ("u", "x_d", "dx_d", "phi", "dphi", "m0", "m1", "l", "g", "x_d0", "dx_d0", "phi0", "dphi0", "h_max",
-     "der(x_d)", "der(dx_d)", "der(phi)", "der(dphi)"))))
-#: Initial-state parameter vr -> state output vr.
-_STATE_OF = MappingProxyType({X_D0: X_D, DX_D0: DX_D, PHI0: PHI, DPHI0: DPHI})
-_POSITIVE = MappingProxyType({M0: ("m0", "kg"), M1: ("m1", "kg"), L: ("l", "m"), G: ("g", "m/s^2"),
-                              H_MAX: ("h_max", "s")})
+#: The model's parameters that must be > 0, with their units (for the messages), in the kernels' argument order.
+_POSITIVE = MappingProxyType({"m0": "kg", "m1": "kg", "l": "m", "g": "m/s^2", "h_max": "s"})
 _STEPPING = _support.STEPPING
 _get_real = _support.get_real
 
@@ -60,24 +56,34 @@ class IpocPlant(Fmi2Slave):
         self._rk4 = _plant.rk4_step_scalar
         self._rhs = _plant.rhs_scalar
         self._substeps = _plant.substeps
-        table = cfg["variables"]
-        _support.check_layout(self, table, _LAYOUT, N_REAL)
+        table, vec = cfg["variables"], cfg["vectors"]
+        vr = _support.value_references(self, table, Real=("u", *_POSITIVE, *vec["state"], *vec["initial"],
+                                                          *vec["derivative"]))
         _support.register_table(self, table)  # self._r: all Real values by value reference
+        self._vr_u = vr["u"]
+        self._state_vrs = tuple(vr[n] for n in vec["state"])
+        self._x = itemgetter(*self._state_vrs)                   # self._r -> the state tuple (x_d, dx_d, phi, dphi)
+        self._der_vrs = tuple(vr[n] for n in vec["derivative"])  # in state order
+        self._outputs, self._ders = frozenset(self._state_vrs), frozenset(self._der_vrs)
+        #: Initial-state parameter vr -> state output vr.
+        self._state_of = {vr[p]: vr[n] for p, n in zip(vec["initial"], vec["state"])}
+        self._positive = {vr[n]: (n, unit) for n, unit in _POSITIVE.items()}
+        self._parameters = frozenset(self._positive) | frozenset(self._state_of)
+        self._parameters_of = itemgetter(*(vr[n] for n in _POSITIVE))  # self._r -> (m0, m1, l, g, h_max)
         r = self._r
-        for p, s in _STATE_OF.items():  # the outputs start at the initial state
+        for p, s in self._state_of.items():  # the outputs start at the initial state
             r[s] = r[p]
         self._cache_parameters()
 
     def _check_parameter(self, vr: int, v: float) -> None:
         if v - v != 0.0:  # NaN or +-inf (inf - inf is NaN)
             self._fail(f"parameter {self.vars[vr].name} must be finite, got {v!r}")
-        spec = _POSITIVE.get(vr)
+        spec = self._positive.get(vr)
         if spec is not None and not v > 0.0:
             self._fail(f"parameter {spec[0]} must be > 0 {spec[1]}, got {v!r}")
 
     def _cache_parameters(self) -> None:
-        r = self._r
-        self._m0, self._m1, self._l, self._g, self._h_max = r[M0], r[M1], r[L], r[G], r[H_MAX]
+        self._m0, self._m1, self._l, self._g, self._h_max = self._parameters_of(self._r)
         self._h_last = -1.0
         self._n_last = 1
 
@@ -86,28 +92,28 @@ class IpocPlant(Fmi2Slave):
 
     # ---- FMI: the per-step calls --------------------------------------------------------------------
     def get_real(self, vrs: list[int]) -> list[float]:
-        for i in vrs:
-            if i >= DER_X_D:  # the derivatives are computed when read (Model Exchange's use, not the hot path)
-                self._update_derivatives()
-                break
+        if not self._ders.isdisjoint(vrs):  # computed when read (Model Exchange's use, not the hot path)
+            self._update_derivatives()
         return _get_real(self, vrs)
 
     def _update_derivatives(self) -> None:
         r = self._r
-        r[DER_X_D], r[DER_DX_D], r[DER_PHI], r[DER_DPHI] = self._rhs(self._m0, self._m1, self._l, self._g,
-                                                                     r[1], r[2], r[3], r[4], r[0])
+        der = self._rhs(self._m0, self._m1, self._l, self._g, *self._x(r), r[self._vr_u])
+        for i, v in zip(self._der_vrs, der):
+            r[i] = v
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         r = self._r
+        u = self._vr_u
         try:
             for i, v in zip(vrs, values):
-                if i == U:
+                if i == u:
                     if v - v != 0.0:  # NaN or +-inf
                         self._fail(f"input u must be finite, got {v!r}")
-                    r[U] = v
-                elif X_D <= i <= DPHI:
+                    r[u] = v
+                elif i in self._outputs:
                     self._fail(f"{self.vars[i].name} is an output and cannot be set")
-                elif M0 <= i <= H_MAX:
+                elif i in self._parameters:
                     v = float(v)
                     self._check_parameter(i, v)
                     if self._mode == _STEPPING:
@@ -116,11 +122,11 @@ class IpocPlant(Fmi2Slave):
                                        f"before exitInitializationMode")
                         continue
                     r[i] = v
-                    state = _STATE_OF.get(i)
+                    state = self._state_of.get(i)
                     if state is not None:  # outputs show the initial state as soon as it is set
                         r[state] = v
                     self._cache_parameters()
-                elif DER_X_D <= i <= DER_DPHI:
+                elif i in self._ders:
                     self._fail(f"{self.vars[i].name} is a derivative (computed from the state) and cannot be set")
                 else:
                     self._fail(f"setReal: no Real variable with value reference {i}")
@@ -139,17 +145,18 @@ class IpocPlant(Fmi2Slave):
                 self._h_last = step_size
             r = self._r
             try:
-                a, b, c, d = self._rk4(self._m0, self._m1, self._l, self._g, (r[1], r[2], r[3], r[4]), r[0],
-                                       step_size, self._n_last)
+                a, b, c, d = self._rk4(self._m0, self._m1, self._l, self._g, self._x(r), r[self._vr_u], step_size,
+                                       self._n_last)
             except (ValueError, OverflowError):  # math.sin(inf) inside a sub-step: the state diverged
                 a = b = c = d = float("nan")
             if (a - a) + (b - b) + (c - c) + (d - d) != 0.0:
                 self._fail(f"the state became non-finite in the step from t = {current_time!r} s "
                            f"(h = {step_size!r} s, u = {r[0]!r} N)")
-            r[1] = a
-            r[2] = b
-            r[3] = c
-            r[4] = d
+            i, j, k, m = self._state_vrs
+            r[i] = a
+            r[j] = b
+            r[k] = c
+            r[m] = d
             return True
         except BaseException as exc:
             self._escape(exc, "doStep")

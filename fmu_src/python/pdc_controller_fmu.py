@@ -18,7 +18,10 @@ This file is a template: ``ipoc_cosim.fmu.pythonfmu`` renames the class to the F
 build-time configuration block (names of the kernel package and of the support module, the interface table of
 ``ipoc_cosim.fmu.interface`` as JSON, whose start values are the design's gains, bounds and Q) and saves the
 result under a module name unique to its content. Its placeholder CONFIG holds no table: only the builder's
-rendering can be instantiated. The value-reference constants below are checked against the table.
+rendering can be instantiated. No value reference is written here: the slave looks each variable up by name in
+the table (the state, the gains, the bounds and Q or Z_a, Z_b by the element names the builder lists in
+``vectors``, in state order and row-major), once, at instantiation; the per-step code uses the value references
+kept then (instance attributes, an ``operator.itemgetter`` for the state).
 
 The law is evaluated lazily: setting inputs or parameters only marks the outputs stale, reading an output
 recomputes it once. Errors (non-finite input, parameter out of range) are logged through pythonfmu's logger
@@ -26,12 +29,13 @@ and raised, which the FMI wrapper reports as an error status (fmi2Fatal in pytho
 refuses every further step, and no error crashes the host (see the support module,
 ``fmu_src/python/_fmu_support.py``).
 A fuzzy-Lyapunov controller (interface kind "fuzzy") uses the same template: G[j,c] in K's place, Z_a[i,j] and
-Z_b[i,j] in Q's (c_star and the metadata 16 later), u = -sum_j h_j G[j,:] Z(phi)^-1 x and V = x^T Z(phi)^-1 x
+Z_b[i,j] in Q's, u = -sum_j h_j G[j,:] Z(phi)^-1 x and V = x^T Z(phi)^-1 x
 from the kernel ``fuzzy_lyapunov.fuzzy_law_scalar``.
 No module-level mutable state: everything lives on the instance.
 """
 import importlib
 import math
+from operator import itemgetter
 
 from pythonfmu import Fmi2Slave
 
@@ -44,34 +48,13 @@ CONFIG = "{}"
 _support = importlib.import_module(SUPPORT)
 _pdc = _support.import_kernel(KERNELS, "pdc", __file__)
 
-STATE_NAMES = ("x_d", "dx_d", "phi", "dphi")
-#: Value references of the fixed part of the Real layout.
-U, V = 4, 5
-K0 = 6                      # K[r,c] at K0 + 4 (r-1) + (c-1)
-S_MIN0 = K0 + 64            # s_min[k] at S_MIN0 + k - 1
-S_MAX0 = S_MIN0 + 4         # s_max[k] at S_MAX0 + k - 1
-M0, M1, PHI_MAX, DPHI_MAX = S_MAX0 + 4, S_MAX0 + 5, S_MAX0 + 6, S_MAX0 + 7
-Q0 = DPHI_MAX + 1           # Q[i,j] at Q0 + 4 (i-1) + (j-1)
-C_STAR = Q0 + 16            # the certified level (a constant, always declared)
-META0 = C_STAR + 1          # optional Real metadata (constants) from here on
-#: A fuzzy-Lyapunov controller (interface kind "fuzzy"): G[j,c] where K is, Z_a and Z_b (16 each) where Q is.
-FUZZY_SHIFT = 16            # its c_star and metadata come 16 later
-_LAYOUT = {**dict(enumerate(STATE_NAMES)), U: "u", V: "V", M0: "m0", M1: "m1", PHI_MAX: "phi_max",
-           DPHI_MAX: "dphi_max", C_STAR: "c_star"}
-_LAYOUT.update({K0 + 4 * i + j: f"K[{i + 1},{j + 1}]" for i in range(16) for j in range(4)})
-_LAYOUT.update({S_MIN0 + k: f"s_min[{k + 1}]" for k in range(4)})
-_LAYOUT.update({S_MAX0 + k: f"s_max[{k + 1}]" for k in range(4)})
-_LAYOUT.update({Q0 + 4 * i + j: f"Q[{i + 1},{j + 1}]" for i in range(4) for j in range(4)})
-
-
-def _fuzzy_layout() -> dict:
-    """The fixed Real layout of a fuzzy-Lyapunov controller."""
-    out = {k: v for k, v in _LAYOUT.items() if not (K0 <= k < S_MIN0 or k >= Q0)}
-    out.update({K0 + 4 * i + j: f"G[{i + 1},{j + 1}]" for i in range(16) for j in range(4)})
-    out.update({Q0 + 4 * i + j: f"Z_a[{i + 1},{j + 1}]" for i in range(4) for j in range(4)})
-    out.update({Q0 + 16 + 4 * i + j: f"Z_b[{i + 1},{j + 1}]" for i in range(4) for j in range(4)})
-    out[C_STAR + FUZZY_SHIFT] = "c_star"
-    return out
+#: The scalar variables the slave reads by name, by type (the vectors' names come with the table, in CONFIG).
+_FIXED_PARAMETERS = ("m0", "m1", "phi_max", "dphi_max")
+_REALS = ("u", "V", "c_star") + _FIXED_PARAMETERS
+_BOOLEANS = ("in_box", "in_region", "region")
+#: What setReal does with a Real, by value reference (the slave's ``_slots``): set an element of a working copy
+#: (gain, Q, Z), of the premise bounds, a fixed parameter (attribute), or refuse (output, constant).
+_CELL, _BOUND, _FIXED, _OUTPUT, _CONSTANT = range(5)
 
 
 _STEPPING = _support.STEPPING
@@ -90,10 +73,12 @@ class PdcController(Fmi2Slave):
         _support.initialize(self, kwargs, CONFIG, "T–S fuzzy PDC controller, eq. (10)")
 
     def _setup(self, cfg: dict) -> None:
-        table = cfg["variables"]
-        self._fuzzy = table[K0][0] == "G[1,1]"
-        shift = FUZZY_SHIFT if self._fuzzy else 0
-        self._c_star, self._meta0 = C_STAR + shift, META0 + shift
+        table, vec = cfg["variables"], cfg["vectors"]
+        self._fuzzy = cfg["kind"] == "fuzzy"
+        matrices = ("Z_a", "Z_b") if self._fuzzy else ("Q",)
+        vectors = ("state", "gain", "s_min", "s_max") + matrices
+        vr = _support.value_references(self, table, Real=_REALS + tuple(n for k in vectors for n in vec[k]),
+                                       Boolean=_BOOLEANS)
         if self._fuzzy:
             self._fuzzy_law = _support.import_kernel(KERNELS, "fuzzy_lyapunov", __file__).fuzzy_law_scalar
         self._law = _pdc.pdc_scalar
@@ -101,18 +86,39 @@ class PdcController(Fmi2Slave):
         # Outputs are recomputed lazily: set when an input or a parameter they depend on changes.
         self._stale_u = self._stale_v = self._stale_box = self._stale_region = True
 
-        _support.check_layout(self, table, _fuzzy_layout() if self._fuzzy else _LAYOUT)
-        _support.register_table(self, table)  # _r (Reals), _b (in_box, region), _s (theorem, variant)
-        nr = self._n_real
-        _support.check_layout(self, table, {nr: "in_box", nr + 1: "in_region", nr + 2: "region", nr + 3: "theorem",
-                                            nr + 4: "variant"})
-        r = self._r
-        # Working copies the law reads (nested lists of floats, kept in sync with self._r by set_real).
-        self._K = [r[K0 + 4 * i:K0 + 4 * i + 4] for i in range(16)]
-        self._bounds = [[r[S_MIN0 + k], r[S_MAX0 + k]] for k in range(4)]
-        self._Q = [r[Q0 + 4 * i:Q0 + 4 * i + 4] for i in range(4)]  # Z_a of a fuzzy controller
-        self._Zb = [r[Q0 + 16 + 4 * i:Q0 + 20 + 4 * i] for i in range(4)] if self._fuzzy else None
-        self._m0, self._m1, self._phi_max, self._dphi_max = r[M0], r[M1], r[PHI_MAX], r[DPHI_MAX]
+        _support.register_table(self, table)  # _r (Reals), _b (in_box, in_region, region), _s (theorem, variant)
+        r, nr = self._r, self._n_real
+        state = tuple(vr[n] for n in vec["state"])
+        self._inputs = frozenset(state)
+        self._x = itemgetter(*state)  # self._r -> the state tuple (x_d, dx_d, phi, dphi)
+        self._vr_u, self._vr_v, self._vr_c_star = vr["u"], vr["V"], vr["c_star"]
+        self._vr_phi, self._vr_dphi = vr["phi"], vr["dphi"]
+        self._vr_in_box, self._vr_in_region, self._vr_region = vr["in_box"], vr["in_region"], vr["region"]
+        self._b_in_box, self._b_in_region = self._vr_in_box - nr, self._vr_in_region - nr  # indices in self._b
+        # Working copies the law reads (nested lists of floats, kept in sync with self._r by set_real), and
+        # what setReal does at each value reference.
+        width = len(state)  # a matrix row: one entry per state
+        slots: dict[int, tuple] = {vr["u"]: (_OUTPUT,), vr["V"]: (_OUTPUT,)}
+
+        def matrix(names: list[str]) -> list[list[float]]:
+            rows = [[r[vr[name]] for name in names[i:i + width]] for i in range(0, len(names), width)]
+            slots.update({vr[name]: (_CELL, rows[k // width], k % width) for k, name in enumerate(names)})
+            return rows
+
+        self._K = matrix(vec["gain"])                               # G of a fuzzy controller
+        self._Q = matrix(vec["Z_a" if self._fuzzy else "Q"])        # Z_a of a fuzzy controller
+        self._Zb = matrix(vec["Z_b"]) if self._fuzzy else None
+        self._bounds = [[r[vr[lo]], r[vr[hi]]] for lo, hi in zip(vec["s_min"], vec["s_max"])]
+        for k, (lo, hi) in enumerate(zip(vec["s_min"], vec["s_max"])):
+            slots[vr[lo]], slots[vr[hi]] = (_BOUND, self._bounds[k], 0), (_BOUND, self._bounds[k], 1)
+        for name in _FIXED_PARAMETERS:  # cached as self._m0, ... (the law's arguments)
+            slots[vr[name]] = (_FIXED, "_" + name)
+            setattr(self, "_" + name, r[vr[name]])
+        slots.update({i: (_CONSTANT,) for i, row in enumerate(table[:nr]) if row[3] == "constant"})
+        unknown = [row[0] for i, row in enumerate(table[:nr]) if i not in slots and i not in self._inputs]
+        if unknown:
+            raise ValueError(f"{self.modelName}: the slave does not know the Real variables {unknown[:5]}")
+        self._slots = slots
         self._bounds_ok = all(lo < hi for lo, hi in self._bounds)
 
     def _check_bounds(self) -> None:
@@ -128,18 +134,18 @@ class PdcController(Fmi2Slave):
         if not self._bounds_ok:
             self._check_bounds()
         r = self._r
+        x = self._x(r)
         if self._fuzzy:  # one Z(phi) solve gives u and V
-            u, v, _ = self._fuzzy_law(self._K, self._Q, self._Zb, self._bounds, self._m0, self._m1, r[0], r[1], r[2],
-                                      r[3])
+            u, v, _ = self._fuzzy_law(self._K, self._Q, self._Zb, self._bounds, self._m0, self._m1, *x)
             if v - v != 0.0:
-                self._fail(f"V is not finite at x = ({r[0]!r}, {r[1]!r}, {r[2]!r}, {r[3]!r})")
-            r[V] = v
+                self._fail(f"V is not finite at x = {x!r}")
+            r[self._vr_v] = v
             self._stale_v = False
         else:
-            u = self._law(self._K, self._bounds, self._m0, self._m1, r[0], r[1], r[2], r[3])[0]
+            u = self._law(self._K, self._bounds, self._m0, self._m1, *x)[0]
         if u - u != 0.0:  # NaN or +-inf (inf - inf is NaN)
-            self._fail(f"u is not finite at x = ({r[0]!r}, {r[1]!r}, {r[2]!r}, {r[3]!r})")
-        r[U] = u
+            self._fail(f"u is not finite at x = {x!r}")
+        r[self._vr_u] = u
         self._stale_u = False
 
     def _compute_v(self) -> None:
@@ -147,15 +153,17 @@ class PdcController(Fmi2Slave):
         if self._fuzzy:
             self._compute_u()  # sets V too
             return
-        v = self._lyap(self._Q, (r[0], r[1], r[2], r[3]))
+        x = self._x(r)
+        v = self._lyap(self._Q, x)
         if v - v != 0.0:
-            self._fail(f"V is not finite at x = ({r[0]!r}, {r[1]!r}, {r[2]!r}, {r[3]!r})")
-        r[V] = v
+            self._fail(f"V is not finite at x = {x!r}")
+        r[self._vr_v] = v
         self._stale_v = False
 
     def _compute_box(self) -> None:
         r = self._r
-        self._b[0] = -self._phi_max <= r[2] <= self._phi_max and -self._dphi_max <= r[3] <= self._dphi_max
+        phi, dphi = r[self._vr_phi], r[self._vr_dphi]
+        self._b[self._b_in_box] = -self._phi_max <= phi <= self._phi_max and -self._dphi_max <= dphi <= self._dphi_max
         self._stale_box = False
 
     def _compute_region(self) -> None:
@@ -163,7 +171,7 @@ class PdcController(Fmi2Slave):
             self._compute_v()
         if self._stale_box:
             self._compute_box()
-        self._b[1] = self._b[0] and self._r[V] <= self._r[self._c_star]
+        self._b[self._b_in_region] = self._b[self._b_in_box] and self._r[self._vr_v] <= self._r[self._vr_c_star]
         self._stale_region = False
 
     def _leave_initialization(self) -> None:
@@ -181,9 +189,9 @@ class PdcController(Fmi2Slave):
 
     def get_real(self, vrs: list[int]) -> list[float]:
         try:
-            if self._stale_u and U in vrs:
+            if self._stale_u and self._vr_u in vrs:
                 self._compute_u()
-            if self._stale_v and V in vrs:
+            if self._stale_v and self._vr_v in vrs:
                 self._compute_v()
         except BaseException as exc:
             self._escape(exc, "getReal")
@@ -199,57 +207,39 @@ class PdcController(Fmi2Slave):
 
     def _set_real(self, vrs: list[int], values: list[float]) -> None:
         r = self._r
+        inputs = self._inputs
         bounds_changed = False
         self._stale_u = self._stale_v = self._stale_box = self._stale_region = True
         for i, v in zip(vrs, values):
-            if i < 4:
+            if i in inputs:
                 if v - v != 0.0:  # NaN or +-inf (inf - inf is NaN)
-                    self._fail(f"input {STATE_NAMES[i]} must be finite, got {v!r}")
+                    self._fail(f"input {self.vars[i].name} must be finite, got {v!r}")
                 r[i] = v
                 continue
-            if i < K0 or i >= self._n_real:
-                what = "an output and cannot be set" if i in (U, V) else "not a Real variable"
+            slot = self._slots.get(i)
+            if slot is None or slot[0] == _OUTPUT:
+                what = "not a Real variable" if slot is None else "an output and cannot be set"
                 self._fail(f"setReal: value reference {i} is {what}")
             v = float(v)
             name = self.vars[i].name
             if v - v != 0.0:
                 self._fail(f"parameter {name} must be finite, got {v!r}")
-            if i < S_MIN0:
-                j = i - K0
-                self._K[j >> 2][j & 3] = v
-            elif i < M0:
-                k = (i - S_MIN0) & 3
-                self._bounds[k][0 if i < S_MAX0 else 1] = v
+            kind = slot[0]
+            if kind == _CELL:
+                slot[1][slot[2]] = v
+            elif kind == _BOUND:
+                slot[1][slot[2]] = v
                 bounds_changed = True
-            elif i < Q0:  # fixed parameters
+            elif kind == _FIXED:
                 if self._mode == _STEPPING:
                     if v != r[i]:
                         self._fail(f"{name} is a fixed parameter: it can only be changed before "
                                    f"exitInitializationMode")
                     continue
-                if i == PHI_MAX:
-                    if not 0.0 < v < 0.5 * math.pi:
-                        self._fail(f"parameter phi_max must be in (0, pi/2) rad so that cos(phi_max) > 0, got {v!r}")
-                    self._phi_max = v
-                elif i == DPHI_MAX:
-                    if not v > 0.0:
-                        self._fail(f"parameter dphi_max must be > 0 rad/s, got {v!r}")
-                    self._dphi_max = v
-                else:
-                    if not v > 0.0:
-                        self._fail(f"parameter {name} must be > 0 kg, got {v!r}")
-                    if i == M0:
-                        self._m0 = v
-                    else:
-                        self._m1 = v
-            elif i < self._meta0:
-                j = i - Q0
-                if j < 16:
-                    self._Q[j >> 2][j & 3] = v
-                elif j < 32 and self._fuzzy:
-                    self._Zb[(j - 16) >> 2][j & 3] = v
-                else:
-                    self._fail(f"{name} is a constant (the certified level) and cannot be set (got {v!r})")
+                self._check_fixed(name, v)
+                setattr(self, slot[1], v)
+            elif name == "c_star":
+                self._fail(f"{name} is a constant (the certified level) and cannot be set (got {v!r})")
             else:
                 self._fail(f"{name} is a constant (informational metadata of the design) and cannot be set "
                            f"(got {v!r})")
@@ -260,23 +250,32 @@ class PdcController(Fmi2Slave):
             else:
                 self._bounds_ok = all(lo < hi for lo, hi in self._bounds)
 
+    def _check_fixed(self, name: str, v: float) -> None:
+        """Fail unless ``v`` is a valid value of the fixed parameter ``name`` (phi_max, dphi_max, m0 or m1)."""
+        if name == "phi_max":
+            if not 0.0 < v < 0.5 * math.pi:
+                self._fail(f"parameter phi_max must be in (0, pi/2) rad so that cos(phi_max) > 0, got {v!r}")
+        elif name == "dphi_max":
+            if not v > 0.0:
+                self._fail(f"parameter dphi_max must be > 0 rad/s, got {v!r}")
+        elif not v > 0.0:
+            self._fail(f"parameter {name} must be > 0 kg, got {v!r}")
+
     def get_boolean(self, vrs: list[int]) -> list[bool]:
         try:
-            nb = self._n_real
-            if self._stale_box and nb in vrs:
+            if self._stale_box and self._vr_in_box in vrs:
                 self._compute_box()
-            if self._stale_region and nb + 1 in vrs:
+            if self._stale_region and self._vr_in_region in vrs:
                 self._compute_region()
-            return _support.read_values(self, "Boolean", vrs, nb, self._b)
+            return _support.read_values(self, "Boolean", vrs, self._n_real, self._b)
         except BaseException as exc:
             self._escape(exc, "getBoolean")
             raise
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         try:
-            nb = self._n_real
             for i, v in zip(vrs, values):
-                if i == nb + 2:
+                if i == self._vr_region:
                     self._fail(f"region is a constant (informational metadata of the design) and cannot be set "
                                f"(got {bool(v)!r})")
                 self._fail(f"setBoolean: value reference {i} is not a settable Boolean (in_box and in_region are "

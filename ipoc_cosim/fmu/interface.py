@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Iterable, Literal, Mapping, Sequence
 
 from ..checks import finite, positive
 from ..errors import InputError
+from ..params import STATE_NAMES, STATE_UNITS  # re-exported: the FMUs' state variables are the design's
 
 if TYPE_CHECKING:  # the table is built from these; the design core never imports this package
     from ..design import Design
@@ -35,8 +36,6 @@ __all__ = [
 VarType = Literal["Real", "Boolean", "String"]
 
 PLANT_MODEL_NAME = "IpocPlant"
-STATE_NAMES: tuple[str, ...] = ("x_d", "dx_d", "phi", "dphi")
-STATE_UNITS: tuple[str, ...] = ("m", "m/s", "rad", "rad/s")
 K_NAMES: tuple[str, ...] = tuple(f"K[{r},{c}]" for r in range(1, 17) for c in range(1, 5))
 BOUND_NAMES: tuple[str, ...] = (tuple(f"s_min[{k}]" for k in range(1, 5))
                                 + tuple(f"s_max[{k}]" for k in range(1, 5)))

@@ -6,8 +6,10 @@ For an :class:`~.interface.Interface` the backend
 2. renders the slave template of ``fmu_src/python/`` (``ipoc_plant_fmu.py`` for the plant,
    ``pdc_controller_fmu.py`` for a controller): class renamed to the model name, the kernel package and support
    module names and the interface table (JSON: names, types, causalities, variabilities, initial, start values,
-   descriptions) written into its configuration block, saved under a module name unique to its content
-   (``_fmu_<model>_<8 hex>``; pythonfmu imports a slave module once per process);
+   descriptions; value reference = row) written into its configuration block with the names of the vectors the
+   slave reads (:func:`_vectors`: the slave finds every value reference in the table by name), saved under a
+   module name unique to its content (``_fmu_<model>_<8 hex>``; pythonfmu imports a slave module once per
+   process);
 3. builds with ``pythonfmu.builder.FmuBuilder``, restoring ``sys.path`` and ``sys.modules`` afterwards;
 4. replaces pythonfmu's modelDescription.xml by the one :mod:`.model_description` writes from the same
    interface (the table is the single source), with a GUID derived from the FMU's content, and writes the
@@ -30,7 +32,8 @@ from typing import Any, Callable, Mapping
 
 from .bundling import PLACEHOLDER_GUID, fmu_source, kernel_package, pythonfmu_guid, support_module, write_zip
 from .errors import FmuBuildError
-from .interface import DEFAULT_EXPERIMENT, Interface
+from .interface import (BOUND_NAMES, DEFAULT_EXPERIMENT, G_NAMES, K_NAMES, Q_NAMES, STATE_NAMES, ZA_NAMES, ZB_NAMES,
+                        Interface)
 from .model_description import model_description_xml
 
 __all__ = ["build_pythonfmu_fmu", "render_slave", "package_version", "TEMPLATES", "PLACEHOLDER_GUID"]
@@ -60,12 +63,32 @@ def _table(interface: Interface) -> list[list[Any]]:
             for v in interface.variables]
 
 
+def _vectors(interface: Interface) -> dict[str, list[str]]:
+    """The names of the vectors and matrices a slave reads, in their mathematical order (state order, row-major):
+    the slave finds each element's value reference in the table by its name.
+
+    Plant: ``state``, ``initial`` (the initial-state parameters) and ``derivative`` (the der() variables).
+    Controller: ``state`` (its inputs), ``gain`` (K or G, 16x4), ``s_min``, ``s_max`` and ``Q``, or for the
+    fuzzy law ``Z_a`` and ``Z_b`` (4x4)."""
+    state = list(STATE_NAMES)
+    if interface.kind == "plant":
+        der = {v.derivative_of: v.name for v in interface.derivatives}
+        if set(der) != set(state):
+            raise FmuBuildError(f"{interface.model_name}: the plant's der() variables must be those of {state}, "
+                                f"got {sorted(der)}")
+        return {"state": state, "initial": [f"{n}0" for n in state], "derivative": [der[n] for n in state]}
+    matrices = {"Z_a": list(ZA_NAMES), "Z_b": list(ZB_NAMES)} if interface.kind == "fuzzy" else {"Q": list(Q_NAMES)}
+    return {"state": state, "gain": list(G_NAMES if interface.kind == "fuzzy" else K_NAMES),
+            "s_min": list(BOUND_NAMES[:4]), "s_max": list(BOUND_NAMES[4:]), **matrices}
+
+
 def render_slave(interface: Interface, kernels: str, support: str) -> str:
     """The slave script of ``interface``: its template with the class renamed and the configuration block
-    (kernel package, support module, the interface table as JSON) replaced."""
+    (kernel package, support module, the interface table and the slave's vectors by name as JSON) replaced."""
     template_name, template_class = TEMPLATES[interface.kind]
     template = fmu_source("python", template_name).decode("utf-8")
-    config = {"description": interface.description, "version": package_version(), "variables": _table(interface)}
+    config = {"description": interface.description, "version": package_version(), "kind": interface.kind,
+              "variables": _table(interface), "vectors": _vectors(interface)}
     block = ("# --- build-time configuration (written by ipoc_cosim.fmu.pythonfmu) ---\n"
              f"KERNELS = {kernels!r}\n"
              f"SUPPORT = {support!r}\n"
