@@ -1,6 +1,10 @@
-"""Rebuild a native FMU from its shipped sources as another tool would: extract it, drop binaries/, turn
-buildDescription.xml into a CMakeLists.txt with fmi-bd2cmake, configure, build and install with cmake, and re-zip
-modelDescription.xml, sources/ and binaries/ (tests/test_native_platforms.py, tests/test_external_tools.py)."""
+"""Rebuild a native FMU from its shipped sources as another tool would: extract it, drop binaries/, and build
+this platform's binary from sources/ per sources/buildDescription.xml, then re-zip modelDescription.xml, sources/
+and binaries/. Two tools: fmi-bd2cmake (turns an FMI 2.0 build description into a CMakeLists.txt, then cmake
+configures, builds and installs; :func:`rebuild_from_sources`, tests/test_native_platforms.py and
+tests/test_external_tools.py) and fmpy's ``fmpy.build.build_platform_binary`` (reads the FMI 3.0 build
+description too and builds with its own CMake project, Release; :func:`rebuild_with_fmpy`,
+tests/test_native_fmi3.py)."""
 from __future__ import annotations
 
 import os
@@ -48,3 +52,26 @@ def zip_fmu(folder: Path, dest: Path) -> Path:
             if path.is_file() and (rel == "modelDescription.xml" or rel.startswith(("sources/", "binaries/"))):
                 zf.write(path, rel)
     return dest
+
+
+def rebuild_with_fmpy(fmu: Path, folder: Path) -> Path:
+    """Extract ``fmu`` into ``folder``, delete its binaries and rebuild this platform's from sources/ with fmpy's
+    ``build_platform_binary`` (cmake, Release; FMI 3.0 installs into ``binaries/x86_64-linux``). Returns
+    ``folder``; skips the calling test off x86-64 Linux."""
+    from fmpy.build import build_platform_binary
+
+    if sys.platform != "linux" or os.uname().machine != "x86_64":
+        pytest.skip("the rebuilt binary is checked as binaries/x86_64-linux (x86-64 Linux)")
+    cmake_dir = native.find_toolchain()[0]  # fmpy runs "cmake" from PATH: put the one the builder uses first
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(folder)
+    shutil.rmtree(folder / "binaries")
+    build = folder.parent / f"{folder.name}.build"
+    build.mkdir()
+    path = os.environ.get("PATH", "")
+    os.environ["PATH"] = cmake_dir + os.pathsep + path
+    try:
+        build_platform_binary(folder, build_dir=build)
+    finally:
+        os.environ["PATH"] = path
+    return folder

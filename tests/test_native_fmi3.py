@@ -4,8 +4,9 @@ with the FMI 2.0 scalars' starts; the closed loop (plant + Theorem 2, fmpy's FMU
 Model Exchange derivatives give the same bits as FMI 2.0; a state saved, run on and restored (and serialized
 into a second instance) reruns bit for bit; the directional derivatives equal FMI 2.0's; array value references
 and nValues are checked; unknown log categories are refused; the same interface gives the same bytes; validate, the master (FMI 2.0 and
-3.0 mixed), SSP, --save-state/--load-state and the sweep take them. (Their binaries on other platforms:
-test_native_platforms.py.)"""
+3.0 mixed), SSP, --save-state/--load-state and the sweep take them. Rebuilt from their sources/ by fmpy (per the
+FMI 3.0 buildDescription.xml), they give the shipped binaries' closed loop and Model Exchange outputs bit for
+bit. (Their binaries on other platforms: test_native_platforms.py.)"""
 from __future__ import annotations
 
 import random
@@ -393,3 +394,78 @@ def test_sweep_runs_on_the_fmi3_fmus(tmp_path, capsys):
     assert sorted(p.name for p in (tmp_path / "fmi3" / "fmu" / "native" / "fmi3").glob("*.fmu")) == [
         "IpocPlant.fmu", "PdcLqr.fmu"]
     assert tables["fmi3"].count("\n") == 3 and tables["fmi3"] == tables["batch"]
+
+
+# ---- rebuilt from sources/ -----------------------------------------------------------------------------------
+# fmpy 0.3's fmpy.build.build_platform_binary reads FMI 3.0 build descriptions (fmi-bd2cmake reads FMI 2.0 ones
+# only: tests/test_native_platforms.py rebuilds those). Reference: the shipped binary of the same FMU.
+@pytest.fixture(scope="module")
+def rebuilt(fmus, tmp_path_factory) -> dict[str, tuple[Path, Path]]:
+    """'plant3', 'controller3' with their binaries deleted and rebuilt by fmpy from sources/, re-zipped ->
+    (.fmu, folder)."""
+    from fmu_rebuild import rebuild_with_fmpy, zip_fmu
+
+    root = tmp_path_factory.mktemp("fmi3_rebuilt")
+    out = {}
+    for key in ("plant3", "controller3"):
+        folder = rebuild_with_fmpy(fmus[key][0], root / key)
+        out[key] = (zip_fmu(folder, root / f"{key}.fmu"), folder)
+    return out
+
+
+def _binaries(folder: Path) -> list[str]:
+    return sorted(p.relative_to(folder).as_posix() for p in (folder / "binaries").rglob("*") if p.is_file())
+
+
+@pytest.mark.parametrize("key", ["plant3", "controller3"])
+def test_fmpy_rebuilds_the_fmi3_binary_from_the_build_description(fmus, rebuilt, key):
+    identifier = read_model_description(str(fmus[key][0])).coSimulation.modelIdentifier
+    with zipfile.ZipFile(fmus[key][0]) as zf:
+        bd = zf.read("sources/buildDescription.xml").decode()
+    assert 'fmiVersion="3.0"' in bd and '<SourceFile name="fmi3_glue.c"/>' in bd
+    assert _binaries(fmus[key][1]) == _binaries(rebuilt[key][1]) == [f"binaries/x86_64-linux/{identifier}.so"]
+    assert validate_fmu(str(rebuilt[key][0])) == []
+
+
+def test_rebuilt_fmi3_closed_loop_is_the_shipped_one_bit_for_bit(fmus, rebuilt):
+    runs = []
+    for source in (fmus, rebuilt):
+        plant, ctrl = Fmu3(*source["plant3"], "rp").init(), Fmu3(*source["controller3"], "rc").init()
+        try:
+            runs.append(_loop(plant, ctrl, 0, 1000))
+        finally:
+            plant.free()
+            ctrl.free()
+    assert runs[0] == runs[1]
+    assert abs(runs[0][-1][2]) < 0.5 * abs(runs[0][0][2])  # the loop did something: phi decays
+
+
+def test_rebuilt_fmi3_model_exchange_is_the_shipped_one_bit_for_bit(fmus, rebuilt):
+    import numpy as np
+
+    def ptr(a):
+        return a.ctypes.data_as(np.ctypeslib.ctypes.POINTER(np.ctypeslib.ctypes.c_double))
+
+    rng = random.Random(318)
+    plants = [Fmu3(*s["plant3"], f"mp{k}", model_exchange=True).init() for k, s in enumerate((fmus, rebuilt))]
+    ctrls = [Fmu3(*s["controller3"], f"mc{k}", model_exchange=True).init() for k, s in enumerate((fmus, rebuilt))]
+    try:
+        for f in plants + ctrls:
+            f.fmu.enterContinuousTimeMode()
+        for _ in range(50):
+            x = np.array([rng.uniform(-1, 1), rng.uniform(-2, 2), rng.uniform(-1, 1), rng.uniform(-6, 6)])
+            u = rng.uniform(-40, 40)
+            ders, outs = [], []
+            for plant, ctrl in zip(plants, ctrls):
+                d = np.zeros(4)
+                plant.set(u=u)
+                plant.fmu.setContinuousStates(ptr(x), 4)
+                plant.fmu.getContinuousStateDerivatives(ptr(d), 4)
+                ders.append(d.tolist())
+                ctrl.set(**dict(zip(STATE_NAMES, x.tolist())))
+                outs.append(ctrl.get("u", "V"))
+            assert ders[0] == ders[1] and any(ders[0])
+            assert outs[0] == outs[1]
+    finally:
+        for f in plants + ctrls:
+            f.free()
