@@ -116,15 +116,24 @@ def test_fmi3_validates_and_declares_arrays(fmus, designs):
     assert [c.name for c in md3.logCategories] == [c.name for c in md2.logCategories]
 
 
-def test_closed_loop_fmi3_is_fmi2_bit_for_bit(fmus):
+def _closed_loops(pairs, steps: int) -> list[list[list[float]]]:
+    """:func:`_loop` over ``steps`` steps for each (plant, controller) that the callables ``pairs`` open; both
+    are freed after their loop."""
     runs = []
-    for fmi in (2, 3):
-        plant, ctrl = _open(fmus, f"plant{fmi}", f"p{fmi}"), _open(fmus, f"controller{fmi}", f"c{fmi}")
+    for open_pair in pairs:
+        plant, ctrl = open_pair()
         try:
-            runs.append(_loop(plant, ctrl, 0, 3000))
+            runs.append(_loop(plant, ctrl, 0, steps))
         finally:
             plant.free()
             ctrl.free()
+    return runs
+
+
+def test_closed_loop_fmi3_is_fmi2_bit_for_bit(fmus):
+    runs = _closed_loops([lambda fmi=fmi: (_open(fmus, f"plant{fmi}", f"p{fmi}"), _open(fmus, f"controller{fmi}",
+                                                                                         f"c{fmi}"))
+                          for fmi in (2, 3)], 3000)
     assert runs[0] == runs[1]
     assert abs(runs[0][-1][2]) < abs(runs[0][0][2])  # the loop did something: phi decays
 
@@ -428,14 +437,8 @@ def test_fmpy_rebuilds_the_fmi3_binary_from_the_build_description(fmus, rebuilt,
 
 
 def test_rebuilt_fmi3_closed_loop_is_the_shipped_one_bit_for_bit(fmus, rebuilt):
-    runs = []
-    for source in (fmus, rebuilt):
-        plant, ctrl = Fmu3(*source["plant3"], "rp").init(), Fmu3(*source["controller3"], "rc").init()
-        try:
-            runs.append(_loop(plant, ctrl, 0, 1000))
-        finally:
-            plant.free()
-            ctrl.free()
+    runs = _closed_loops([lambda s=source: (Fmu3(*s["plant3"], "rp").init(), Fmu3(*s["controller3"], "rc").init())
+                          for source in (fmus, rebuilt)], 1000)
     assert runs[0] == runs[1]
     assert abs(runs[0][-1][2]) < 0.5 * abs(runs[0][0][2])  # the loop did something: phi decays
 
