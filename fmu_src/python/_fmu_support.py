@@ -20,7 +20,8 @@ the 0.7 wrapper wrongly drops on an exception (:func:`give_back_references`), so
 A slave using this module calls :func:`initialize` from its ``__init__`` (which sets ``_mode``, ``_error``,
 ``_wrapped`` and calls the slave's ``_setup(cfg)``), registers its variables from the interface table the builder
 wrote into its configuration (:func:`register_table`: ``ipoc_cosim.fmu.interface`` is the one source of names,
-causalities and start values) and provides ``_leave_initialization()`` (its checks and caching on
+causalities, start values and value references), takes the value references it uses from that table by name
+(:func:`value_references`; a slave writes none) and provides ``_leave_initialization()`` (its checks and caching on
 fmi2ExitInitializationMode).
 No module-level mutable state: everything lives on the instance.
 """
