@@ -24,7 +24,7 @@ from ipoc_cosim.fmu.pythonfmu import build_pythonfmu_fmu
 from ipoc_cosim.paper import PAPER
 
 pytest_plugins = ("fmu_fixtures",)  # built_fmus, unzipped, open_fmu
-pytestmark = pytest.mark.slow  # builds five FMUs
+slow = pytest.mark.slow  # every test but the last builds FMUs (five here, and the session's built_fmus)
 
 DERS = tuple(f"der({n})" for n in STATES)
 
@@ -86,6 +86,7 @@ def pair(moved, built_fmus, unzipped):
         f.free()
 
 
+@slow
 @pytest.mark.parametrize("key", ["plant", "theorem2", "fuzzy"])
 def test_no_variable_keeps_its_value_reference(moved, built_fmus, key):
     ref = read_model_description(str(moved["fuzzy_in_order"][0] if key == "fuzzy" else built_fmus[key]))
@@ -96,6 +97,7 @@ def test_no_variable_keeps_its_value_reference(moved, built_fmus, key):
     assert [n for n in before if before[n] == after[n]] == []
 
 
+@slow
 def test_closed_loop_is_bit_for_bit_that_of_the_fmus_in_table_order(moved, built_fmus):
     def run(plant, controller):
         res = simulate(closed_loop_system(plant, controller, x0_parameters(PAPER.x0)), stop_time=2.0, step=1e-3,
@@ -126,6 +128,7 @@ def _outputs(f: Fmu, X: np.ndarray) -> list[tuple]:
     return out
 
 
+@slow
 @pytest.mark.parametrize("key", ["theorem2", "fuzzy"])
 def test_controller_outputs_match_at_random_states_and_after_overrides(pair, designs, key):
     ref, new = pair(key)
@@ -151,6 +154,7 @@ def test_controller_outputs_match_at_random_states_and_after_overrides(pair, des
     assert ref.slave.getString(ref.vr(["theorem", "variant"])) == new.slave.getString(new.vr(["theorem", "variant"]))
 
 
+@slow
 @pytest.mark.parametrize("name, message", [
     ("u", "is an output and cannot be set"),
     ("c_star", "c_star is a constant (the certified level) and cannot be set"),
@@ -165,6 +169,7 @@ def test_controller_refusals_name_the_variable_at_its_moved_value_reference(pair
     assert "region is a constant" in new.log_text()
 
 
+@slow
 def test_plant_steps_derivatives_and_refusals_match(pair):
     ref, new = pair("plant")
     for f in (ref, new):
