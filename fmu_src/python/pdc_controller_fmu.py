@@ -55,8 +55,6 @@ _BOOLEANS = ("in_box", "in_region", "region")
 #: What setReal does with a Real, by value reference (the slave's ``_slots``): set an element of a working copy
 #: (gain, Q, Z), of the premise bounds, a fixed parameter (attribute), or refuse (output, constant).
 _CELL, _BOUND, _FIXED, _OUTPUT, _CONSTANT = range(5)
-
-
 _STEPPING = _support.STEPPING
 _get_real = _support.get_real
 
