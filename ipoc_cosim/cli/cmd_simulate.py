@@ -9,6 +9,7 @@ import numpy as np
 
 from ..atomic import check_output_file
 from ..cosim.system import ALGORITHMS, DEFAULT_ALGORITHM
+from ..params import STATE_NAMES
 from ._args import (EXIT_DIVERGED, UsageError, add_quiet_arg, add_set_arg, add_system_args, assignments, floats,
                     names, number, progress_setting, resolve_system, spare_inputs)
 
@@ -112,9 +113,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     last = result.data[-1]
     print("final: " + ", ".join(f"{n} = {float(last[n]):.6g}" for n in result.data.dtype.names))
     cols = result.data.dtype.names
-    if all(f"{PLANT}.{n}" in cols for n in ("x_d", "dx_d", "phi", "dphi")) and "controller.u" in cols:
+    if all(f"{PLANT}.{n}" in cols for n in STATE_NAMES) and "controller.u" in cols:
         tr = trajectory_columns(result.data)
-        m = metrics(tr["time"], np.column_stack([tr[n] for n in ("x_d", "dx_d", "phi", "dphi")]), tr["u"])
+        m = metrics(tr["time"], np.column_stack([tr[n] for n in STATE_NAMES]), tr["u"])
         print(f"metrics: peak |x_d| {m.peak_xd:.3g} m, peak |phi| {m.peak_phi:.3g} rad, peak |u| {m.peak_u:.3g} N, "
               f"x_d settles {m.settle_xd:.3g} s, phi settles {m.settle_phi:.3g} s (2 % band)")
     for f in (csv, args.npz):

@@ -32,7 +32,8 @@ from ..version import package_version
 from .bundling import PLACEHOLDER_GUID, native_guid, write_zip
 from .documentation import DOCUMENTATION_FILE, documentation_html
 from .response import FIGURE_FILE, response, response_svg
-from .interface import BOUND_NAMES, DEFAULT_EXPERIMENT, G_NAMES, K_NAMES, Q_NAMES, ZA_NAMES, ZB_NAMES, Interface, Variable
+from .interface import BOUND_NAMES, DEFAULT_EXPERIMENT, G_NAMES, K_NAMES, Q_NAMES, STATE_NAMES, ZA_NAMES, ZB_NAMES, \
+    Interface, Variable
 from .model_description import model_description_xml
 from .platforms import PLATFORMS, Platform, available_platforms, binary_name, cross_compile, fmpy_binary, \
     host_platform, parse_platforms
@@ -55,13 +56,13 @@ FMI_VERSIONS: tuple[int, ...] = (2, 3)
 #: ``FMI2_FUNCTION_PREFIX``); the function declarations are ``fmi2_api.h``'s.
 FMI_HEADERS: tuple[str, ...] = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
+_CONTROLLER_REQUIRED = (*STATE_NAMES, "u", "V", "m0", "m1", "phi_max", "dphi_max", "c_star", "in_box", "in_region")
 #: Variables each model.c reads by name (it fails to compile without their VR_ constants).
 _REQUIRED: Mapping[str, tuple[str, ...]] = {
-    "plant": ("u", "x_d", "dx_d", "phi", "dphi", "m0", "m1", "l", "g", "x_d0", "dx_d0", "phi0", "dphi0", "h_max",
-              "der(x_d)", "der(dx_d)", "der(phi)", "der(dphi)"),
-    "pdc": ("x_d", "dx_d", "phi", "dphi", "u", "V", "m0", "m1", "phi_max", "dphi_max", "c_star", "in_box", "in_region"),
-    "fuzzy": ("x_d", "dx_d", "phi", "dphi", "u", "V", "m0", "m1", "phi_max", "dphi_max", "c_star", "in_box",
-              "in_region"),
+    "plant": ("u", *STATE_NAMES, "m0", "m1", "l", "g", *(f"{n}0" for n in STATE_NAMES), "h_max",
+              *(f"der({n})" for n in STATE_NAMES)),
+    "pdc": _CONTROLLER_REQUIRED,
+    "fuzzy": _CONTROLLER_REQUIRED,
 }
 #: The model folder of fmu_src/c each interface kind compiles (the fuzzy law is pdc/model.c with MODEL_KIND_FUZZY).
 MODEL_DIRS: Mapping[str, str] = {"plant": "plant", "pdc": "pdc", "fuzzy": "pdc"}
