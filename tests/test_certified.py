@@ -158,6 +158,22 @@ def test_every_returned_point_re_checks_in_numpy(certified_designs, model):
     assert len(certified_designs["robust"].certificate.margins) == 32 * 136 + 1 + 1 + 2
 
 
+@pytest.mark.slow
+def test_the_sweeps_design_ellipsoid_line_says_inside_the_box_for_a_containment_design(certified_designs):
+    # c* is the largest level inside the box: {x'Qx <= 1} is inside exactly when c* >= 1 (containment designs)
+    from ipoc_cosim.cli.cmd_sweep import certified_lines
+    from ipoc_cosim.sweep.region import certified_region
+
+    d = certified_designs["quadratic"]
+    c, p = certified_region(d).c, d.params
+    rows = [{"controller": "certified", "m0": p.m0, "m1": p.m1, "l": p.l, "V0": v, "stabilised": True}
+            for v in (0.5, 1.0, 0.5 * (1.0 + c) if c > 1.0 else 1.0)]
+    lines = certified_lines({"certified": d}, rows)
+    assert c >= 1.0 - 1e-9 and len(lines) == 2
+    assert "inside the box, so within the certified region" in lines[1] and "not inside" not in lines[1]
+    assert lines[1].endswith("2 start(s) inside, 2 stabilised")
+
+
 def _sample_certified(d: Design, rng, n: int) -> np.ndarray:
     cs = d.certified_set()
     ext = [math.sqrt(cs.c * max(Z[i, i] for Z in d.lyapunov_vertices)) for i in range(4)]

@@ -244,7 +244,9 @@ def certified_lines(designs: dict, rows: list[dict]) -> list[str]:
                      f"stabilised{note}")
         if design.x0:  # Theorem 2's LMI puts x0 in {x'Qx <= 1}: the paper's "certified" ellipsoid
             in_design = [r for r in nominal if r["V0"] <= 1.0]
-            lines.append(f"  {'':10s} design ellipsoid x'Qx <= 1 (holds x0; not inside the box: no certificate "
-                         f"outside c*): {len(in_design)} start(s) inside, "
+            # c* is the largest level inside the box, so {x'Qx <= 1} is inside the box exactly when c* >= 1
+            where = ("inside the box, so within the certified region" if region.c >= 1.0
+                     else "not inside the box: no certificate outside c*")
+            lines.append(f"  {'':10s} design ellipsoid x'Qx <= 1 (holds x0; {where}): {len(in_design)} start(s) inside, "
                          f"{sum(bool(r['stabilised']) for r in in_design)} stabilised")
     return lines
