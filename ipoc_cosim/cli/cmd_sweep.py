@@ -26,8 +26,8 @@ axes: a value '0.3', a list '0.8,1.0,1.2', a grid range 'LO:HI:N' (N values, end
 --phi0=-pi/3:pi/3:15. Every controller runs on the same points; the plant gets each point's m0, m1, l
 while the controllers keep their design model.
 
-per point: status ok / diverged (non-finite state or |phi| > pi/2 at some communication point) /
-fmu_error; stabilised (ok and max|x(stop)| <= --tol); peak |x_d| vs --track-limit, peak |u|, settling
+per point: status ok / diverged (as run and simulate judge it: a non-finite state or |phi| > pi/2 at
+some communication point, or V ending above its start) / fmu_error; stabilised (ok and max|x(stop)| <= --tol); peak |x_d| vs --track-limit, peak |u|, settling
 times of x_d and phi, left_box, V0 = x0'Qx0. Output in --out: sweep_results.csv (+ .parquet with pyarrow),
 sweep_settings.json, sweep_journal.csv (finished points; rerunning the same command resumes) and
 sweep_heatmap.png (a panel per controller over (phi0, dphi0); for the T-S designs the outline of the
@@ -244,7 +244,9 @@ def certified_lines(designs: dict, rows: list[dict]) -> list[str]:
                      f"stabilised{note}")
         if design.x0:  # Theorem 2's LMI puts x0 in {x'Qx <= 1}: the paper's "certified" ellipsoid
             in_design = [r for r in nominal if r["V0"] <= 1.0]
-            lines.append(f"  {'':10s} design ellipsoid x'Qx <= 1 (holds x0; not inside the box: no certificate "
-                         f"outside c*): {len(in_design)} start(s) inside, "
+            # c* is the largest level inside the box, so {x'Qx <= 1} is inside the box exactly when c* >= 1
+            where = ("inside the box, so within the certified region" if region.c >= 1.0
+                     else "not inside the box: no certificate outside c*")
+            lines.append(f"  {'':10s} design ellipsoid x'Qx <= 1 (holds x0; {where}): {len(in_design)} start(s) inside, "
                          f"{sum(bool(r['stabilised']) for r in in_design)} stabilised")
     return lines

@@ -3,7 +3,7 @@
 An FMI 2.0 FMU is ``fmu_src/c/fmi2_glue.c`` (every fmi2* function, shared; FMI 3.0: ``fmi3_glue.c``),
 ``fmu_src/c/<kind>/model.c`` (the model's equations), ``model.h``/``fp_strict.h``, and a ``config.h`` generated
 here from the :class:`~.interface.Interface` (GUID, model identifier, the variable table with the baked-in start
-values, one ``VR_<name>`` per variable, the Model Exchange state vector). The FMU ships those sources (with ``buildDescription.xml`` and the FMI 2.0 type
+values, one ``VR_<name>`` per variable, the Model Exchange state vector; the plant's also ``MAX_SUBSTEPS``, :data:`ipoc_cosim.plant.MAX_SUBSTEPS`). The FMU ships those sources (with ``buildDescription.xml`` and the FMI 2.0 type
 headers from fmpy) and one binary per platform (:mod:`.platforms`: linux64, win64, aarch64-linux): this machine's
 built by ``fmpy.build.build_platform_binary`` (CMake), the others by their cross compiler from the same sources.
 Same interface, same bytes: the GUID is derived from the content and the archive is written reproducibly.
@@ -27,11 +27,13 @@ from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
 from ..errors import FmuBuildError, InputError
+from ..plant import MAX_SUBSTEPS
 from ..version import package_version
 from .bundling import PLACEHOLDER_GUID, native_guid, write_zip
 from .documentation import DOCUMENTATION_FILE, documentation_html
 from .response import FIGURE_FILE, FigureCase, response, response_svg
-from .interface import BOUND_NAMES, DEFAULT_EXPERIMENT, G_NAMES, K_NAMES, Q_NAMES, ZA_NAMES, ZB_NAMES, Interface, Variable
+from .interface import BOUND_NAMES, DEFAULT_EXPERIMENT, G_NAMES, K_NAMES, Q_NAMES, STATE_NAMES, ZA_NAMES, ZB_NAMES, \
+    Interface, Variable
 from .model_description import model_description_xml
 from .platforms import PLATFORMS, Platform, available_platforms, binary_name, cross_compile, fmpy_binary, \
     host_platform, parse_platforms
@@ -54,13 +56,13 @@ FMI_VERSIONS: tuple[int, ...] = (2, 3)
 #: ``FMI2_FUNCTION_PREFIX``); the function declarations are ``fmi2_api.h``'s.
 FMI_HEADERS: tuple[str, ...] = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
+_CONTROLLER_REQUIRED = (*STATE_NAMES, "u", "V", "m0", "m1", "phi_max", "dphi_max", "c_star", "in_box", "in_region")
 #: Variables each model.c reads by name (it fails to compile without their VR_ constants).
 _REQUIRED: Mapping[str, tuple[str, ...]] = {
-    "plant": ("u", "x_d", "dx_d", "phi", "dphi", "m0", "m1", "l", "g", "x_d0", "dx_d0", "phi0", "dphi0", "h_max",
-              "der(x_d)", "der(dx_d)", "der(phi)", "der(dphi)"),
-    "pdc": ("x_d", "dx_d", "phi", "dphi", "u", "V", "m0", "m1", "phi_max", "dphi_max", "c_star", "in_box", "in_region"),
-    "fuzzy": ("x_d", "dx_d", "phi", "dphi", "u", "V", "m0", "m1", "phi_max", "dphi_max", "c_star", "in_box",
-              "in_region"),
+    "plant": ("u", *STATE_NAMES, "m0", "m1", "l", "g", *(f"{n}0" for n in STATE_NAMES), "h_max",
+              *(f"der({n})" for n in STATE_NAMES)),
+    "pdc": _CONTROLLER_REQUIRED,
+    "fuzzy": _CONTROLLER_REQUIRED,
 }
 #: The model folder of fmu_src/c each interface kind compiles (the fuzzy law is pdc/model.c with MODEL_KIND_FUZZY).
 MODEL_DIRS: Mapping[str, str] = {"plant": "plant", "pdc": "pdc", "fuzzy": "pdc"}
@@ -207,6 +209,8 @@ def config_header(interface: Interface, guid: str, fmi: int = 2) -> bytes:
         f"#define N_STATES {len(states)}",
         f"#define STATE_VR_LIST {', '.join(str(interface.vr(s)) for s in states) or '0'}",
         f"#define DERIVATIVE_VR_LIST {', '.join(str(interface.vr(v.name)) for v in interface.derivatives) or '0'}",
+        *([f"#define MAX_SUBSTEPS {MAX_SUBSTEPS} /* RK4 sub-steps per step at most: ipoc_cosim/plant.py */"]
+          if interface.kind == "plant" else []),
         "",
         "/* log categories (bit numbers of Instance.log_mask), as the modelDescription declares them */",
         f"#define N_LOG_CATEGORIES {len(LOG_CATEGORIES)}",

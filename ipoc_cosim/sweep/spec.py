@@ -39,6 +39,7 @@ from .. import numbers
 from ..checks import finite, positive
 from ..cosim.system import DEFAULT_ALGORITHM, check_algorithm
 from ..errors import InputError
+from ..judge import check_substeps
 
 __all__ = ["AXES", "Axis", "BATCHES_PER_WORKER", "ENGINES", "MAX_AUTO_BATCH", "MAX_POINTS", "STATUSES",
            "SweepSettings", "SweepSpec", "UNITS", "parse_axis", "parse_number"]
@@ -269,6 +270,7 @@ class SweepSettings:
                              f"({ratio:.6g} steps); choose a step giving a whole number of steps")
         if round(ratio) > 100_000_000:
             raise InputError(f"--stop/--step gives {round(ratio)} steps per point; at most 1e8 are allowed")
+        check_substeps(self.step, self.h_max, "--h-max")  # the plant FMUs' sub-step limit, before any point
 
     @property
     def steps(self) -> int:
