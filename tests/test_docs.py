@@ -203,6 +203,8 @@ WHERE_CLAIMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "how a run is judged": ("judge.py", ("how a closed-loop run is judged", "limits", "sub-step rule")),
     "the main job": ("experiment.py", ("the main job",)),
     "the FMUs' variables": ("fmu/interface.py", ("every fmu's variables", "every backend")),
+    "the checks of a built FMU": ("fmu/validate.py", ("checks of a built fmu", "fmpy's validator", "guid",
+                                                      "split by job")),
     "the native FMUs' platforms, FMI 3.0": ("fmu/platforms.py", ("platforms", "compilers")),
     "the co-simulation master": ("cosim/__init__.py", ("co-simulation master", "fmi 3.0")),
     "a work-around for a dependency's defect": ("_compat/__init__.py", ("one module per dependency",

@@ -162,7 +162,5 @@ def test_the_version_the_guid_placeholder_and_the_binary_path_are_stated_once():
     assert _mentions("PLACEHOLDER_GUID =") == ["ipoc_cosim.fmu.bundling"]
     exporting = [n for n in IMPORTABLE if "PLACEHOLDER_GUID" in getattr(importlib.import_module(n), "__all__", ())]
     assert exporting == ["ipoc_cosim.fmu.bundling"]
-    # the archive path of the binary fmpy loads: fmu.platforms.fmpy_binary (fmu.validate's own platform_binary
-    # is to become that function when validate.py's split lands: issue 19)
-    assert set(_mentions("sharedLibraryExtension")) <= {"ipoc_cosim.fmu.platforms", "ipoc_cosim.fmu.validate"}
-    assert "ipoc_cosim.fmu.platforms" in _mentions("sharedLibraryExtension")
+    # the archive path of the binary fmpy loads: fmu.platforms.fmpy_binary (the master and the validator call it)
+    assert _mentions("sharedLibraryExtension") == ["ipoc_cosim.fmu.platforms"]

@@ -4,7 +4,9 @@
 - :mod:`.model_description`: modelDescription.xml from an interface;
 - :mod:`.bundling`: reproducible archives, content GUIDs, the shipped ``fmu_src/`` files, the kernels;
 - :mod:`.pythonfmu_backend`: the pythonfmu backend; :mod:`.native`: the C backend (imported only when used);
-- :mod:`.validate`: fmpy's validator, the interface checks, fmutool;
+- :mod:`.validate`: the checks of a built FMU (fmpy's validator, the archive, the GUID), with
+  :mod:`.interface_check`, :mod:`.validate3`, :mod:`.design_claims`, :mod:`.behaviour`,
+  :mod:`.pythonfmu_resources`; :mod:`.fmutool`: fmu-manipulation-toolbox's checker;
 - :mod:`.crosscheck`: the FMI cross-check artefacts;
 - :mod:`.build`: ``build_plant_fmu``, ``build_controller_fmu``, ``build_all`` for a backend;
 - :mod:`.platforms`: the native platforms and where a binary sits in an FMU.
@@ -23,7 +25,8 @@ _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("DEFAULT_EXPERIMENT", "PLANT_MODEL_NAME", "Interface", "Unit", "Variable",
                      "controller_interface", "controller_model_name", "plant_interface"), "interface"),
     "model_description_xml": "model_description",
-    **dict.fromkeys(("fmutool_check", "validate_fmu"), "validate"),
+    "fmutool_check": "fmutool",
+    "validate_fmu": "validate",
 }
 __all__ = sorted([*_EXPORTS, "FmuBuildError"])
 
