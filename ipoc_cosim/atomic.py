@@ -88,15 +88,20 @@ def _check_creatable(folder: Path, what: str, path: Path) -> None:
         raise InputError(f"{what} {path}: folder {existing} is not writable")
 
 
+def _named(path: "str | os.PathLike[str]", what: str) -> Path:
+    """``Path(path)``, or the one-line ``InputError`` naming ``what`` for an empty (or blank) path."""
+    if not str(path).strip():
+        raise InputError(f"{what}: empty path")
+    return Path(path)
+
+
 def check_output_file(path: "str | os.PathLike[str]", what: str) -> Path:
     """Check that ``path`` can be written as a file (not a folder; its folder exists or can be created).
 
     ``what`` names the option in the one-line ``InputError`` (e.g. ``"--csv"``); returns ``Path(path)``.
     Nothing is created.
     """
-    p = Path(path)
-    if not str(path).strip():
-        raise InputError(f"{what}: empty path")
+    p = _named(path, what)
     if p.is_dir():
         raise InputError(f"{what} {p}: is a folder, expected a file name")
     _check_creatable(p.parent if str(p.parent) else Path("."), what, p)
@@ -109,9 +114,7 @@ def check_output_dir(path: "str | os.PathLike[str]", what: str) -> Path:
     ``what`` names the option in the one-line ``InputError`` (e.g. ``"--out"``); returns ``Path(path)``.
     Nothing is created.
     """
-    p = Path(path)
-    if not str(path).strip():
-        raise InputError(f"{what}: empty path")
+    p = _named(path, what)
     if p.exists() and not p.is_dir():
         raise InputError(f"{what} {p}: exists and is not a folder")
     _check_creatable(p, what, p)
