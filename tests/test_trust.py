@@ -576,3 +576,15 @@ def test_security_doc_quotes_the_code():
     assert MAX_ENTRY == 1e60 and "beyond\n  10⁶⁰" in text
     h, force = behaviour.PLANT_PROBE
     assert f"one {h * 1e3:g} ms step with u = {force:g} N" in text
+
+
+@pytest.mark.parametrize("path", ["", "   "])
+def test_an_empty_output_path_is_refused_by_name(path, tmp_path):
+    from ipoc_cosim.atomic import check_output_dir, check_output_file
+    from ipoc_cosim.errors import InputError
+
+    for check, what in ((check_output_file, "--csv"), (check_output_dir, "--out")):
+        with pytest.raises(InputError, match=rf"^{what}: empty path$"):
+            check(path, what)
+    assert check_output_file(tmp_path / "a.csv", "--csv") == tmp_path / "a.csv"
+    assert check_output_dir(tmp_path / "new", "--out") == tmp_path / "new" and not (tmp_path / "new").exists()
