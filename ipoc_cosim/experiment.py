@@ -31,9 +31,11 @@ from .cosim.system import DEFAULT_ALGORITHM, check_algorithm
 from .design import Design
 from .errors import FmuBuildError, InputError, RunError
 from .fmu.build import FMI3_SUBDIR, NATIVE_SUBDIR, build_all, native_unavailable
+from .judge import check_substeps
 from .metrics import metrics
 from .paper import PAPER, REPORTED, paper_model, run_designs, whose
 from .params import STATE_NAMES, Params
+from .plant import DEFAULT_H_MAX
 from .plots import plot_runs
 
 __all__ = ["check_horizon", "check_run_folder", "compare", "format_table", "previous_run", "run_files", "run_paper"]
@@ -92,6 +94,7 @@ def run_paper(out_dir: "str | Path" = "results", variant: str = "exact", stop_ti
     if designs is not None and not isinstance(designs, Mapping):
         raise InputError(f"designs must be a mapping name -> Design, got {type(designs).__name__}")
     n_steps = check_horizon(stop_time, step)
+    check_substeps(step, DEFAULT_H_MAX, "step")  # the plant FMUs would refuse it after the designs and builds
     # the log of each co-simulation (>= 10 columns of 8 bytes) and its references, before any design work
     fits_memory(8 * 10 * 2 * (n_steps + 1), f"a run of {n_steps:,} steps of {step:g} s needs",
                 "shorten the horizon (stop_time, --stop) or lengthen the step (step, --step)")

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-__all__ = ["rhs", "rhs_scalar", "rk4_step", "rk4_step_scalar", "substeps"]
+__all__ = ["DEFAULT_H_MAX", "MAX_SUBSTEPS", "rhs", "rhs_scalar", "rk4_step", "rk4_step_scalar", "substep_refusal", "substeps"]
 
 
 def rhs_scalar(m0: float, m1: float, l: float, g: float,
@@ -50,6 +50,9 @@ def rk4_step_scalar(m0: float, m1: float, l: float, g: float,
 #: plant in doStep, the native one from the MAX_SUBSTEPS its generated config.h takes from here), and the
 #: commands refuse such a step size before running (:func:`ipoc_cosim.judge.check_substeps`).
 MAX_SUBSTEPS = 100_000
+
+#: The plant FMU's default longest RK4 sub-step (s): its ``h_max`` parameter's start value, and the reference ODE's.
+DEFAULT_H_MAX = 1e-3
 
 
 def _substep_ratio(h: float, h_max: float) -> float:

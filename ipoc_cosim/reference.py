@@ -21,7 +21,7 @@ from .errors import InputError, RunError
 from .fuzzy_lyapunov import fuzzy_law_scalar, law as fuzzy_law
 from .params import Params
 from .pdc import pdc, pdc_scalar
-from .plant import rhs, rk4_step_scalar, substeps
+from .plant import DEFAULT_H_MAX, rhs, rk4_step_scalar, substeps
 
 __all__ = ["INTEGRATORS", "SEMANTICS", "Trajectory", "continuous", "law", "sampled"]
 
@@ -92,7 +92,7 @@ def continuous(plant: Params, design: Design, x0, t_end: float, dt_out: float = 
 
 
 def sampled(plant: Params, design: Design, x0, t_end: float, h: float = 1e-3, semantics: str = "gauss-seidel",
-            integrator: str = "rk4", h_max: float = 1e-3, rtol: float = 1e-11, atol: float = 1e-13) -> Trajectory:
+            integrator: str = "rk4", h_max: float = DEFAULT_H_MAX, rtol: float = 1e-11, atol: float = 1e-13) -> Trajectory:
     """Sampled-data closed loop with u held over each step h (s); see the module docstring for semantics."""
     if semantics not in SEMANTICS:
         raise InputError(f"semantics must be one of {', '.join(SEMANTICS)}, got {semantics!r}")

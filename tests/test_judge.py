@@ -157,6 +157,20 @@ def test_a_sweep_refuses_too_many_sub_steps_before_any_point():
         SweepSettings(h_max=1e-9)
 
 
+def test_run_refuses_too_many_sub_steps_before_any_design(tmp_path, monkeypatch):
+    import ipoc_cosim.experiment as experiment
+    from ipoc_cosim.plant import DEFAULT_H_MAX
+
+    def no_design(*args, **kwargs):
+        raise AssertionError("designed before checking the step")
+
+    monkeypatch.setattr(experiment, "run_designs", no_design)
+    step = (MAX_SUBSTEPS + 1) * DEFAULT_H_MAX
+    with pytest.raises(InputError, match=r"^step: .*needs 100,001 RK4 sub-steps per step \(at most 100,000\)"):
+        experiment.run_paper(tmp_path / "out", stop_time=10 * step, step=step)
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_docs_state_the_limit_the_kernel_has():
     """Every statement of the limit in the docs is MAX_SUBSTEPS, and errors.md quotes the pre-run refusal as
     check_substeps words it."""

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Iterable, Literal, Mapping, Sequence
 
 from ..design import Design
 from ..errors import FmuBuildError, InputError
+from ..plant import DEFAULT_H_MAX
 from ..params import Params
 from .interface import Interface, check_model_name, controller_interface, controller_model_name, plant_interface
 
@@ -124,7 +125,7 @@ def build_fmu(interface: Interface, dest_dir: "str | os.PathLike[str]", *, backe
 
 
 def build_plant_fmu(dest_dir: "str | os.PathLike[str]", *, params: Params, x0: Iterable[float],
-                    h_max: float = 1e-3, validate: bool = True, backend: str = "pythonfmu") -> Path:
+                    h_max: float = DEFAULT_H_MAX, validate: bool = True, backend: str = "pythonfmu") -> Path:
     """Build ``dest_dir/IpocPlant.fmu``.
 
     params: start values of m0, m1, l, g; x0: start values of x_d0, dx_d0, phi0, dphi0 (the paper's case:
@@ -168,7 +169,7 @@ def _model_names(designs: Mapping[str, Design]) -> dict[str, str]:
 
 
 def build_all(dest_dir: "str | os.PathLike[str]", designs: Mapping[str, Design], *, x0: Iterable[float],
-              params: Params | None = None, h_max: float = 1e-3, validate: bool = True, crosscheck: bool = True,
+              params: Params | None = None, h_max: float = DEFAULT_H_MAX, validate: bool = True, crosscheck: bool = True,
               backend: str = "pythonfmu", platforms: "str | Sequence[str] | None" = None,
               fmi: "str | int" = 2, whose: str = "") -> dict[str, Path]:
     """Build the plant FMU and one controller FMU per design; write each design's JSON beside its controller.
