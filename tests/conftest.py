@@ -1,9 +1,11 @@
-"""Shared fixtures: the paper's designs are solved once per test session."""
+"""Shared fixtures: the paper's designs are solved once per test session; the real ``ipoc-cosim run`` outputs are
+made once, in the background (tests/shared_runs.py)."""
 from __future__ import annotations
 
 import pytest
 
-from ipoc_cosim.paper import paper_designs, paper_model
+from ipoc_cosim.paper import PAPER, certified_designs, paper_designs, paper_model
+from shared_runs import RUNS, BackgroundRuns, FinishedRun
 
 
 @pytest.fixture(scope="session")
@@ -18,16 +20,62 @@ def designs():
 
 
 @pytest.fixture(scope="session")
+def run_designs(model, designs):
+    """What ``ipoc-cosim run`` designs (``ipoc_cosim.paper.run_designs("exact")``): the session's three and the
+    certified and fuzzy designs, for tests that patch the run's design step (they test its files, not the LMIs)."""
+    return {**designs, **certified_designs(model, PAPER.x0)}
+
+
+@pytest.fixture(scope="session")
 def paper_variant_designs():
     return paper_designs("paper")
 
 
 # Fixtures that build FMUs (several seconds per session): a test that uses one is slow whether or not its
 # module says so, so `pytest -m "not slow"` never pays for a build.
-FMU_BUILDING_FIXTURES = frozenset({"built_fmus", "native_fmus", "sweep_fmus"})
+FMU_BUILDING_FIXTURES = frozenset({"built_fmus", "native_fmus", "certified_fmus", "sweep_fmus", *RUNS})
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if FMU_BUILDING_FIXTURES & set(getattr(item, "fixturenames", ())) and item.get_closest_marker("slow") is None:
             item.add_marker(pytest.mark.slow)
+
+
+_RUNS: BackgroundRuns | None = None
+
+
+def pytest_collection_finish(session):
+    """Start the shared real runs the collected tests need, so they run while the other tests do."""
+    global _RUNS
+    wanted = [name for name in RUNS if any(name in getattr(item, "fixturenames", ()) for item in session.items)]
+    if wanted and not session.config.option.collectonly:
+        _RUNS = BackgroundRuns()
+        for name in wanted:
+            _RUNS.start(name)
+
+
+def pytest_sessionfinish(session):
+    if _RUNS is not None:
+        _RUNS.close()
+
+
+def _finished(name: str) -> FinishedRun:
+    global _RUNS
+    if _RUNS is None:  # a fixture asked for outside the collected tests' (pytest --fixtures-per-test, ...)
+        _RUNS = BackgroundRuns()
+    run = _RUNS.result(name)
+    assert run.returncode == 0, run.stderr[-2000:]
+    return run
+
+
+@pytest.fixture(scope="session")
+def real_run() -> FinishedRun:
+    """The default ``ipoc-cosim run --out <folder>`` (not patched, not quiet), finished: read it, never modify it."""
+    return _finished("real_run")
+
+
+@pytest.fixture(scope="session")
+def real_run_paper() -> FinishedRun:
+    """``ipoc-cosim run --quiet --model paper``, finished: read it, never modify it."""
+    return _finished("real_run_paper")

@@ -1,5 +1,5 @@
 """Fixtures of the FMU tests: the plant and the three paper controllers built once per session (pythonfmu, and
-native), the pythonfmu ones extracted once, and a factory of instantiated FMUs freed after each test. Test modules
+native), the two certified controllers of ``run`` (both backends), the pythonfmu paper ones extracted once, and a factory of instantiated FMUs freed after each test. Test modules
 load them with ``pytest_plugins = ("fmu_fixtures",)``; the ``designs`` fixture comes from tests/conftest.py.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from fmpy import extract
 
 from fmu_helpers import Fmu
-from ipoc_cosim.fmu.build import build_all
+from ipoc_cosim.fmu.build import build_all, native_unavailable
 
 
 @pytest.fixture(scope="session")
@@ -22,9 +22,23 @@ def built_fmus(tmp_path_factory, designs) -> dict[str, Path]:
 
 @pytest.fixture(scope="session")
 def native_fmus(tmp_path_factory, designs) -> dict[str, Path]:
-    """The same four FMUs with the native C backend (every platform buildable here), built once per session:
-    key -> .fmu path (in ``native/``)."""
-    return build_all(tmp_path_factory.mktemp("native"), designs, backend="native", crosscheck=False)
+    """The same four FMUs with the native C backend (every platform buildable here), built once per session,
+    validated, with their cross-check files beside them (as ``build`` writes them): key -> .fmu path (in
+    ``native/``). Read them; copy what a test changes into its ``tmp_path``. Skipped without a C compiler."""
+    why = native_unavailable()
+    if why is not None:
+        pytest.skip(f"native FMUs cannot be built here: {why}")
+    return build_all(tmp_path_factory.mktemp("native"), designs, backend="native")
+
+
+@pytest.fixture(scope="session")
+def certified_fmus(tmp_path_factory, run_designs) -> dict[str, Path]:
+    """The plant and the "certified" and "fuzzy" controllers of ``run`` (tests/conftest.py's ``run_designs``),
+    built once per session on both backends (pythonfmu alone without a C compiler), with their cross-check
+    files: key -> .fmu path (native ones keyed ``native/<key>``). Read them; copy what a test changes."""
+    backend = "both" if native_unavailable() is None else "pythonfmu"
+    chosen = {name: run_designs[name] for name in ("certified", "fuzzy")}
+    return build_all(tmp_path_factory.mktemp("certified"), chosen, backend=backend)
 
 
 @pytest.fixture(scope="session")

@@ -152,10 +152,10 @@ def test_build_both_layout(capsys, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
-def test_run_cosimulates_both_backends(capsys, tmp_path):
-    out = tmp_path / "results"
-    code, text, err = run_cli(capsys, "run", "--out", out, "--stop", "2", "--algorithm", "jacobi", "--quiet")
-    assert code == 0 and err == "", err
+def test_run_cosimulates_both_backends(real_run):
+    # the session's real `ipoc-cosim run` (tests/shared_runs.py); `run --algorithm jacobi`: the no-compiler test
+    out, text = real_run.out, real_run.stdout
+    assert "Traceback" not in real_run.stderr and "native FMUs skipped" not in real_run.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["native"]["status"] == "completed" and summary["native"]["reason"] is None
     assert summary["native"]["plant_fmu"] == "fmu/native/IpocPlant.fmu"
@@ -176,7 +176,12 @@ def test_run_cosimulates_both_backends(capsys, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["CC", "PATH"])
-def test_run_without_a_compiler_skips_the_native_part(capsys, tmp_path, monkeypatch, how):
+def test_run_without_a_compiler_skips_the_native_part(capsys, tmp_path, monkeypatch, run_designs, how):
+    from ipoc_cosim import experiment
+
+    # the run's files and its native part are under test here, not the LMIs: the session's designs (conftest.py)
+    monkeypatch.setattr(experiment, "run_designs", lambda variant, params=None: dict(run_designs))
+    algorithm = "jacobi" if how == "CC" else "gauss-seidel"  # `run --algorithm` reaches the master and references
     if how == "CC":
         monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     else:
@@ -185,13 +190,16 @@ def test_run_without_a_compiler_skips_the_native_part(capsys, tmp_path, monkeypa
         bare.mkdir()
         monkeypatch.setenv("PATH", str(bare))
     out = tmp_path / "results"
-    code, text, err = run_cli(capsys, "run", "--out", out, "--stop", "0.5", "--quiet")
+    code, text, err = run_cli(capsys, "run", "--out", out, "--stop", "0.5", "--algorithm", algorithm, "--quiet")
     assert code == 0 and err == "", err
     skipped = [ln for ln in text.splitlines() if "native" in ln and not ln.startswith("|")]
     assert len(skipped) == 1 and skipped[0].startswith("native FMUs skipped: native FMU build needs a C compiler: ")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["native"]["status"] == "skipped" and "C compiler" in summary["native"]["reason"]
     assert all(summary["designs"][n]["native"] is None for n in RUN_DESIGNS)
-    assert summary["designs"]["theorem2"]["status"] == "completed"
+    assert summary["designs"]["theorem2"]["status"] == "completed" and summary["algorithm"] == algorithm
+    assert list(summary["designs"]) == list(RUN_DESIGNS)
+    for name in RUN_DESIGNS:  # the references of the same hold semantics: rounding only
+        assert summary["designs"][name]["max_deviation_from_reference"]["sampled_rk4"]["states"] <= 1e-12, name
     assert not (out / "fmu" / "native").exists()
     assert sorted(p.name for p in (out / "fmu").glob("*.fmu")) == RUN_FMUS

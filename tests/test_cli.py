@@ -150,10 +150,9 @@ def test_simulate_system_file_takes_x0(tmp_path, capsys, fmus):
 
 
 @pytest.mark.slow
-def test_run_end_to_end(tmp_path, capsys):
-    out = tmp_path / "results"
-    code, text, err = run_cli(capsys, "run", "--out", str(out), "--stop", "4", "--step", "0.01", "--quiet")
-    assert code == 0, err
+def test_run_end_to_end(real_run):
+    # the session's real `ipoc-cosim run --out <folder>` (tests/shared_runs.py): the defaults, 20 s at 1 ms
+    out, text = real_run.out, real_run.stdout
     names = ("theorem1", "theorem2", "lqr", "certified", "fuzzy")
     table = [line for line in text.splitlines() if line.startswith("|")]
     assert table[0].startswith("| design | peak abs x_d | paper |") and len(table) == 2 + len(names)
@@ -167,13 +166,13 @@ def test_run_end_to_end(tmp_path, capsys):
     assert sorted(p.name for p in (out / "fmu").glob("*.fmu")) == ["IpocPlant.fmu", "PdcCertified.fmu", "PdcFuzzy.fmu",
                                                                    "PdcLqr.fmu", "PdcTheorem1.fmu", "PdcTheorem2.fmu"]
     summary = json.loads((out / "summary.json").read_text())
-    assert (summary["stop_time"], summary["step"], summary["variant"]) == (4.0, 0.01, "exact")
+    assert (summary["stop_time"], summary["step"], summary["variant"]) == (20.0, 1e-3, "exact")
     from ipoc_cosim.plots import read_csv_columns
     for n in names:
         d = summary["designs"][n]
-        assert d["macro_steps"] == 400 and d["max_deviation_from_reference"]["sampled_rk4"]["states"] <= 1e-12
+        assert d["macro_steps"] == 20_000 and d["max_deviation_from_reference"]["sampled_rk4"]["states"] <= 1e-12
         cols = read_csv_columns(out / f"{n}.csv")
-        assert len(cols["time"]) == 401 and cols["time"][-1] == pytest.approx(4.0)
+        assert len(cols["time"]) == 20_001 and cols["time"][-1] == pytest.approx(20.0)
         row = next(r for r in table if r.split("|")[1].strip() == n)
         assert f"{d['metrics']['peak_xd']:.3g} m" in row and f"{d['metrics']['peak_u']:.3g} N" in row
 

@@ -51,7 +51,8 @@ def test_error_vs_continuous_shrinks_linearly_with_step(built_fmus, designs):
 
 
 def test_run_writes_every_file(tmp_path, designs):
-    s = run_paper(tmp_path, stop_time=4.0, designs=designs, progress=False)
+    # the API's own run of given designs; the native part is test_backends.py's (the session's real run)
+    s = run_paper(tmp_path, stop_time=4.0, designs=designs, progress=False, native=False)
     for name in ("theorem1.csv", "theorem2.csv", "lqr.csv", "summary.json", "fig2_cart_position.png",
                  "fig3_cart_velocity.png", "fig4_pendulum_angle.png", "fig5_angular_velocity.png",
                  "fig6_control_signal.png"):
@@ -61,6 +62,7 @@ def test_run_writes_every_file(tmp_path, designs):
     for d in on_disk["designs"].values():
         assert d["max_deviation_from_reference"]["sampled_rk4"]["states"] <= 1e-12
         assert d["max_deviation_from_reference"]["sampled_solve_ivp"]["states"] <= 1e-8
-    assert s["designs"].keys() == on_disk["designs"].keys()
+    assert s["designs"].keys() == on_disk["designs"].keys() == designs.keys()
+    assert on_disk["native"] == {"status": "skipped", "reason": "not asked for (native=False)"}
     header = (tmp_path / "theorem2.csv").read_text().splitlines()[0]
     assert header.startswith('"time","') and '"plant.phi"' in header and '"controller.u"' in header

@@ -5,10 +5,11 @@ from __future__ import annotations
 import importlib.util
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+
+from shared_runs import RUNS
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"
@@ -39,13 +40,10 @@ def test_what_run_and_sweep_write_is_git_ignored():
 
 
 @pytest.fixture(scope="module")
-def fresh_run(tmp_path_factory):
-    """``ipoc-cosim run`` into a fresh folder: (the folder, its stdout)."""
-    out = tmp_path_factory.mktemp("run")
-    proc = subprocess.run([sys.executable, "-m", "ipoc_cosim.cli", "run", "--out", str(out)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return out, proc.stdout
+def fresh_run(real_run):
+    """``ipoc-cosim run`` into a fresh folder (the session's real run, tests/shared_runs.py): (the folder, its
+    stdout)."""
+    return real_run.out, real_run.stdout
 
 
 def _generator():
@@ -56,12 +54,14 @@ def _generator():
 
 
 @pytest.mark.slow
-def test_the_design_page_tables_are_what_run_prints(fresh_run, tmp_path):
+def test_the_design_page_tables_are_what_run_prints(fresh_run, real_run_paper):
     gen = _generator()
     blocks = gen.blocks((ROOT / "docs" / "design.md").read_text(encoding="utf-8"))
     table = "\n".join(line for line in fresh_run[1].splitlines() if line.startswith("|"))
     assert blocks["ipoc-cosim run"] == table, "docs/design.md is stale: run `make docs`"
-    paper = gen.run_table(tmp_path / "paper", *gen.RUN_TABLES["ipoc-cosim run --model paper"])
+    # the session's `run --quiet --model paper`: what gen.run_table runs for this block, filtered the same way
+    assert ("--quiet", *gen.RUN_TABLES["ipoc-cosim run --model paper"]) == RUNS["real_run_paper"]
+    paper = "\n".join(line for line in real_run_paper.stdout.splitlines() if line.startswith("|"))
     assert blocks["ipoc-cosim run --model paper"] == paper, "docs/design.md is stale: run `make docs`"
 
 

@@ -6,7 +6,6 @@ validator (its behaviour check runs the fuzzy law of the declared G, Z_a, Z_b), 
 paper's x0 that stays in the certified set and agrees with the reference ODE (ipoc_cosim/reference.py)."""
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,25 +13,25 @@ import pytest
 from fmpy import extract, read_model_description
 
 from fmu_helpers import STATES, Fmu
-from ipoc_cosim import certified_lmi, fuzzy_lyapunov as fl
+from ipoc_cosim import fuzzy_lyapunov as fl
 from ipoc_cosim import reference as R
-from ipoc_cosim.certified_blocks import CertifiedOptions
 from ipoc_cosim.closed_loop import closed_loop_system, trajectory_columns, x0_parameters
 from ipoc_cosim.cosim import simulate
-from ipoc_cosim.fmu.build import NATIVE_SUBDIR, build_all, native_unavailable
+from ipoc_cosim.fmu.build import NATIVE_SUBDIR, native_unavailable
 from ipoc_cosim.fmu.interface import controller_interface
 from ipoc_cosim.fmu.validate import behaviour_problems, validate_fmu
 from ipoc_cosim.paper import PAPER
 
 pytestmark = pytest.mark.slow  # solves a design and builds FMUs
+pytest_plugins = ("fmu_fixtures",)  # certified_fmus
 
 
 @pytest.fixture(scope="module")
-def fuzzy(tmp_path_factory, model):
-    d = certified_lmi.design(model, CertifiedOptions(lyapunov="fuzzy", objective="alpha", x0=PAPER.x0), tol=1e-2)
-    d = replace(d, options={**d.options, "name": "fuzzy"})
-    backend = "both" if native_unavailable() is None else "pythonfmu"
-    built = build_all(tmp_path_factory.mktemp("fuzzy"), {"fuzzy": d}, backend=backend)   # with cross-check files
+def fuzzy(tmp_path_factory, run_designs, certified_fmus):
+    # run's fuzzy design (fuzzy Lyapunov function, objective alpha, x0 inside, tol 1e-2) and its plant + controller
+    # FMUs on both backends, with cross-check files (tests/fmu_fixtures.py)
+    d = run_designs["fuzzy"]
+    built = {k: p for k, p in certified_fmus.items() if k.removeprefix(f"{NATIVE_SUBDIR}/") in ("plant", "fuzzy")}
     root = tmp_path_factory.mktemp("fuzzy_unzipped")
     return d, {k: (p, Path(extract(str(p), unzipdir=str(root / k.replace("/", "_"))))) for k, p in built.items()}
 

@@ -3,7 +3,6 @@ in_region = V <= c_star inside the box, on both backends, against the design's o
 from __future__ import annotations
 
 import itertools
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -11,24 +10,23 @@ import pytest
 from fmpy import extract
 
 from fmu_helpers import STATES, Fmu
-from ipoc_cosim import certified_lmi
-from ipoc_cosim.certified_blocks import CertifiedOptions
-from ipoc_cosim.fmu.build import NATIVE_SUBDIR, build_all, native_unavailable
-from ipoc_cosim.paper import PAPER
+from ipoc_cosim.fmu.build import NATIVE_SUBDIR, native_unavailable
 
 pytestmark = pytest.mark.slow  # builds FMUs
+pytest_plugins = ("fmu_fixtures",)  # built_fmus, native_fmus, certified_fmus
 
 GRID = np.array(list(itertools.product([-0.5, 0.0, 0.3], [-0.4, 0.0, 1.0], np.linspace(-1.2, 1.2, 9),
                                        np.linspace(-7.0, 7.0, 9))))
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory, designs, model):
-    cert = certified_lmi.design(model, CertifiedOptions(objective="alpha", x0=PAPER.x0), tol=1e-2)
-    chosen = {"certified": replace(cert, options={**cert.options, "name": "certified"}),
-              "theorem2": designs["theorem2"], "lqr": designs["lqr"]}
-    backend = "both" if native_unavailable() is None else "pythonfmu"
-    built = build_all(tmp_path_factory.mktemp("in_region"), chosen, backend=backend, crosscheck=False)
+def fmus(request, tmp_path_factory, designs, run_designs, built_fmus, certified_fmus):
+    # the session's FMUs (tests/fmu_fixtures.py): run's "certified" design (quadratic V, objective alpha, x0
+    # inside, tol 1e-2) beside Theorem 2 and LQR, on both backends when a C compiler is here
+    chosen = {"certified": run_designs["certified"], "theorem2": designs["theorem2"], "lqr": designs["lqr"]}
+    built = {**built_fmus, **certified_fmus}
+    if native_unavailable() is None:
+        built.update({f"{NATIVE_SUBDIR}/{k}": p for k, p in request.getfixturevalue("native_fmus").items()})
     root = tmp_path_factory.mktemp("in_region_unzipped")
     out = {}
     for key, path in built.items():

@@ -40,12 +40,10 @@ pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc
 
 
 @pytest.fixture(scope="session")
-def native_fmus(tmp_path_factory, designs) -> dict[str, Path]:
+def native_fmus(native_fmus, tmp_path_factory, designs) -> dict[str, Path]:
     """Native plant (paper x0, h_max 1 ms) and the three paper controllers through the builder's native
-    backend (validated there): key -> .fmu."""
-    from ipoc_cosim.fmu.build import build_all
-
-    out = build_all(tmp_path_factory.mktemp("native"), designs, backend="native")
+    backend (validated there; the session's, tests/fmu_fixtures.py): key -> .fmu."""
+    out = native_fmus
     direct = build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3),
                               tmp_path_factory.mktemp("direct"))
     assert direct.read_bytes() == out["plant"].read_bytes()   # the builder adds nothing of its own
@@ -124,14 +122,13 @@ def test_binary_names_libm_and_exports_only_fmi(native_fmus, tmp_path):
 
 
 @pytest.mark.slow
-def test_same_interface_same_bytes(designs, tmp_path):
+def test_same_interface_same_bytes(designs, native_fmus, tmp_path):
+    # the second build of each interface: the session's (built earlier, in another folder, through build_all)
     iface = controller_interface(designs["theorem2"])
     a = build_native_fmu(iface, tmp_path / "a")
-    b = build_native_fmu(iface, tmp_path / "b")
-    assert a.read_bytes() == b.read_bytes()
+    assert a.read_bytes() == native_fmus["theorem2"].read_bytes()
     other = build_native_fmu(plant_interface(designs["theorem2"].params, (0.0, 0.0, 0.1, 0.0), 1e-3), tmp_path / "c")
-    assert read_model_description(str(other)).guid != read_model_description(
-        str(build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3), tmp_path / "d"))).guid
+    assert read_model_description(str(other)).guid != read_model_description(str(native_fmus["plant"])).guid
 
 
 def test_config_header_is_generated_from_the_interface(designs):

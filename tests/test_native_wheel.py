@@ -13,17 +13,16 @@ from pathlib import Path
 
 import pytest
 
-from ipoc_cosim.fmu.interface import plant_interface
 from ipoc_cosim.fmu import native
-from ipoc_cosim.fmu.native import build_native_fmu
-from ipoc_cosim.paper import PAPER
+
+pytest_plugins = ("fmu_fixtures",)  # native_fmus
 
 REPO = Path(__file__).resolve().parent.parent
 C_FILES = ("fmi2_glue.c", "model.h", "fp_strict.h", "fmi2_api.h", "plant/model.c", "pdc/model.c")
 
 
 @pytest.mark.slow
-def test_native_build_from_the_wheel(tmp_path):
+def test_native_build_from_the_wheel(tmp_path, native_fmus):
     if shutil.which("cc") is None and shutil.which("gcc") is None:
         pytest.skip("no C compiler")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
@@ -48,7 +47,7 @@ def test_native_build_from_the_wheel(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     package, sources, fmu = json.loads(proc.stdout.strip().splitlines()[-1])
     assert Path(package).is_relative_to(site) and Path(sources).is_relative_to(site)
-    here = build_native_fmu(plant_interface(PAPER.params, PAPER.x0, 1e-3), tmp_path / "checkout")
+    here = native_fmus["plant"]  # the session's, built from the checkout (tests/fmu_fixtures.py): same interface
     assert Path(fmu).read_bytes() == here.read_bytes()
     found, _ = native.plan_platforms()          # every platform buildable here, in the wheel's FMU too
     with zipfile.ZipFile(fmu) as zf:

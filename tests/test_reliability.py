@@ -552,13 +552,20 @@ def test_sigterm_during_simulate_keeps_rows_and_removes_temp_folders(built_fmus,
 # ---- 4, 13, 19: run's results folder ---------------------------------------------------------------------
 
 @pytest.mark.slow
-def test_failed_run_leaves_the_old_results_folder(tmp_path, capsys):
+def test_failed_run_leaves_the_old_results_folder(tmp_path, capsys, monkeypatch, real_run, run_designs):
+    from ipoc_cosim import experiment
+
+    # the old results folder: a copy of the session's real run (tests/shared_runs.py), made with its progress lines
     out = tmp_path / "old"
-    code, _, err = run_cli(capsys, "run", "-o", out, "--stop", "1")
-    assert code == 0, err
+    shutil.copytree(real_run.out, out, symlinks=True)
+    err = real_run.stderr
     assert "run: designing" in err and "run: co-simulating theorem1 (1/5" in err and "run: figures" in err
     before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     (out / "mine.txt").write_text("the user's own file")
+    # the next runs test the folder's handling, not the LMIs or the C build: the session's designs (theorem1,
+    # which diverges first, alone for the failing run) and no C compiler (the native part skipped, one line)
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setattr(experiment, "run_designs", lambda variant, params=None: {"theorem1": run_designs["theorem1"]})
     code, _, err = run_cli(capsys, "run", "-o", out, "--step", "0.05", "--stop", "10", "--quiet")
     line = one_line(err)
     # the closed loop diverged until the plant FMU stopped it: exit 3, as for a completed run that diverged
@@ -570,11 +577,14 @@ def test_failed_run_leaves_the_old_results_folder(tmp_path, capsys):
     assert after == {**before, Path("mine.txt"): b"the user's own file"}
     assert not list(tmp_path.glob(".old.run-*"))
     # a finished run replaces the previous one's files and only those
+    monkeypatch.setattr(experiment, "run_designs", lambda variant, params=None: dict(run_designs))
     code, _, err = run_cli(capsys, "run", "-o", out, "--stop", "0.5", "--quiet")
     assert code == 0 and err == ""
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stop_time"] == 0.5 and (out / "mine.txt").exists()
     assert len((out / "theorem1.csv").read_text().splitlines()) == 502
+    assert list(summary["designs"]) == list(experiment.PAPER_DESIGN_NAMES) and summary["native"]["status"] == "skipped"
+    assert not (out / "fmu" / "native").exists()  # the old run's native FMUs went with its fmu/
 
 
 def _with_constants(src: Path, dest: Path, names: tuple[str, ...]) -> Path:

@@ -30,7 +30,7 @@ from ipoc_cosim.closed_loop import closed_loop_system
 from ipoc_cosim.errors import InputError, RunError, SystemSpecError
 from ipoc_cosim.fmu.bundling import guid_of_archive, write_zip
 
-pytest_plugins = ("fmu_fixtures",)  # built_fmus
+pytest_plugins = ("fmu_fixtures",)  # built_fmus, native_fmus
 
 
 def digest(path: Path) -> str:
@@ -333,16 +333,11 @@ def _tamper(src: Path, dest: Path, *, guid: str = "keep", name: str = "K[1,3]") 
 
 
 @pytest.fixture(scope="module")
-def native_fmus(designs, tmp_path_factory):
-    from ipoc_cosim.fmu.build import build_all, native_unavailable
-
-    why = native_unavailable()
-    if why:
-        pytest.skip(why)
-    built = build_all(tmp_path_factory.mktemp("native"), {"theorem2": designs["theorem2"]}, backend="native")
-    for p in Path(built["theorem2"]).parent.glob("*.json"):
-        p.unlink()  # no design file beside them: validate must tell from the FMU alone
-    return built
+def native_fmus(native_fmus, tmp_path_factory):
+    """The session's native plant and Theorem 2 FMUs (tests/fmu_fixtures.py), copied without the rest: no design
+    file beside them, validate must tell from the FMU alone."""
+    folder = tmp_path_factory.mktemp("native")
+    return {key: Path(shutil.copy2(native_fmus[key], folder)) for key in ("plant", "theorem2")}
 
 
 def test_validate_passes_the_fmus_built_here_without_their_design(fmus, native_fmus, capsys):

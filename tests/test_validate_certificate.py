@@ -16,20 +16,15 @@ from ipoc_cosim.fmu.build import build_all, build_controller_fmu
 from ipoc_cosim.fmu.validate import validate_fmu
 
 pytestmark = pytest.mark.slow  # builds FMUs
-pytest_plugins = ("fmu_fixtures",)  # built_fmus (the pythonfmu FMUs)
+pytest_plugins = ("fmu_fixtures",)  # built_fmus (the pythonfmu FMUs), native_fmus
 
 HAVE_CC = shutil.which("cc") is not None or shutil.which("gcc") is not None
 BACKENDS = ["pythonfmu", pytest.param("native", marks=pytest.mark.skipif(not HAVE_CC, reason="no C compiler"))]
 
 
-@pytest.fixture(scope="module")
-def native_built(tmp_path_factory, designs):
-    return build_all(tmp_path_factory.mktemp("native"), designs, backend="native", crosscheck=False)
-
-
 @pytest.fixture
 def fmus(request):
-    return request.getfixturevalue("built_fmus" if request.param == "pythonfmu" else "native_built")
+    return request.getfixturevalue("built_fmus" if request.param == "pythonfmu" else "native_fmus")
 
 
 def _set_start(text: str, name: str, value: str) -> str:
