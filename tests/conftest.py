@@ -42,40 +42,41 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.slow)
 
 
-_RUNS: BackgroundRuns | None = None
+_RUNS = pytest.StashKey[BackgroundRuns]()
+
+
+def _runs(config) -> BackgroundRuns:
+    if _RUNS not in config.stash:
+        config.stash[_RUNS] = BackgroundRuns()
+    return config.stash[_RUNS]
 
 
 def pytest_collection_finish(session):
     """Start the shared real runs the collected tests need, so they run while the other tests do."""
-    global _RUNS
     wanted = [name for name in RUNS if any(name in getattr(item, "fixturenames", ()) for item in session.items)]
-    if wanted and not session.config.option.collectonly:
-        _RUNS = BackgroundRuns()
+    if not session.config.option.collectonly:
         for name in wanted:
-            _RUNS.start(name)
+            _runs(session.config).start(name)
 
 
 def pytest_sessionfinish(session):
-    if _RUNS is not None:
-        _RUNS.close()
+    if _RUNS in session.config.stash:
+        session.config.stash[_RUNS].close()
 
 
-def _finished(name: str) -> FinishedRun:
-    global _RUNS
-    if _RUNS is None:  # a fixture asked for outside the collected tests' (pytest --fixtures-per-test, ...)
-        _RUNS = BackgroundRuns()
-    run = _RUNS.result(name)
+def _finished(config, name: str) -> FinishedRun:
+    run = _runs(config).result(name)
     assert run.returncode == 0, run.stderr[-2000:]
     return run
 
 
 @pytest.fixture(scope="session")
-def real_run() -> FinishedRun:
+def real_run(pytestconfig) -> FinishedRun:
     """The default ``ipoc-cosim run --out <folder>`` (not patched, not quiet), finished: read it, never modify it."""
-    return _finished("real_run")
+    return _finished(pytestconfig, "real_run")
 
 
 @pytest.fixture(scope="session")
-def real_run_paper() -> FinishedRun:
+def real_run_paper(pytestconfig) -> FinishedRun:
     """``ipoc-cosim run --quiet --model paper``, finished: read it, never modify it."""
-    return _finished("real_run_paper")
+    return _finished(pytestconfig, "real_run_paper")

@@ -132,7 +132,11 @@ def test_build_native_without_a_compiler_is_one_line_and_builds_nothing(capsys, 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
-def test_build_both_layout(capsys, tmp_path):
+def test_build_both_layout(capsys, tmp_path, monkeypatch, designs):
+    from ipoc_cosim import paper
+
+    # the backends' files are under test, not the LMIs: `build` gets the session's three designs (conftest.py)
+    monkeypatch.setattr(paper, "paper_designs", lambda variant="exact", params=None, **kw: dict(designs))
     out = tmp_path / "fmus"
     code, text, err = run_cli(capsys, "build", "--backend", "both", "-o", out)
     assert code == 0, err

@@ -15,11 +15,10 @@ import pytest
 import memcheck
 from c_hosts import HostFmu, compile_host, extract, host_args
 from ipoc_cosim import reference as R
-from ipoc_cosim.fmu.interface import controller_interface, plant_interface
-from ipoc_cosim.fmu.native import build_native_fmu
 from ipoc_cosim.paper import PAPER
 
 pytestmark = pytest.mark.slow  # compiles C, builds FMUs, runs valgrind
+pytest_plugins = ("fmu_fixtures",)  # native_fmus
 
 SOURCE = Path(__file__).resolve().parent / "c_host" / "native_host.c"
 H, STEPS = 1e-3, 2000
@@ -36,12 +35,12 @@ def host(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory, designs) -> dict[str, HostFmu]:
-    """key -> the extracted native plant and Theorem 2 controller (linux64 binaries only)."""
+def fmus(tmp_path_factory, native_fmus) -> dict[str, HostFmu]:
+    """key -> the native plant and Theorem 2 controller (the session's, tests/fmu_fixtures.py; the host loads
+    their linux64 binaries), copied here and extracted beside their copy."""
     dest = tmp_path_factory.mktemp("native_host_fmus")
-    built = {"plant": build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3), dest,
-                                       platforms="linux64"),
-             "controller": build_native_fmu(controller_interface(designs["theorem2"]), dest, platforms="linux64")}
+    built = {"plant": Path(shutil.copy2(native_fmus["plant"], dest)),
+             "controller": Path(shutil.copy2(native_fmus["theorem2"], dest))}
     return {key: extract(path, dest / key) for key, path in built.items()}
 
 

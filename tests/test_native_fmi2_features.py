@@ -23,8 +23,7 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 
 from fmu_helpers import Fmu, expect_error
 from ipoc_cosim.fmu import native
-from ipoc_cosim.fmu.interface import controller_interface, controller_model_name, plant_interface
-from ipoc_cosim.fmu.native import build_native_fmu
+from ipoc_cosim.fmu.interface import controller_model_name
 from ipoc_cosim.paper import PAPER
 from ipoc_cosim.params import STATE_NAMES
 from ipoc_cosim.pdc import lyapunov_scalar, pdc_scalar
@@ -32,6 +31,7 @@ from ipoc_cosim.plant import rhs_scalar
 
 pytestmark = [pytest.mark.slow,  # builds the native plant and Theorem 2 controller
               pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler")]
+pytest_plugins = ("fmu_fixtures",)  # native_fmus
 H = 1e-3
 #: (instance name, status, category, message) of every message: fmpy's logger proxy hands each message to the
 #: callback of the instance created last, so messages are told apart by the instance name they carry
@@ -54,12 +54,11 @@ def _messages(f: Fmu) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory, designs) -> dict[str, tuple[Path, Path]]:
-    """key -> (.fmu, extracted folder) of the native plant (paper x0) and Theorem 2 controller, linux64 only."""
+def fmus(tmp_path_factory, native_fmus) -> dict[str, tuple[Path, Path]]:
+    """key -> (.fmu, extracted folder) of the native plant (paper x0) and Theorem 2 controller (the session's,
+    tests/fmu_fixtures.py)."""
     dest = tmp_path_factory.mktemp("state_logging")
-    built = {"plant": build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3), dest,
-                                       platforms="linux64"),
-             "controller": build_native_fmu(controller_interface(designs["theorem2"]), dest, platforms="linux64")}
+    built = {"plant": native_fmus["plant"], "controller": native_fmus["theorem2"]}
     out = {}
     for key, path in built.items():
         with zipfile.ZipFile(path) as zf:

@@ -35,6 +35,8 @@ from ipoc_cosim.fmu.platforms import PLATFORMS, Platform, host_platform, runner
 from ipoc_cosim.paper import PAPER
 
 H, STEPS = 1e-3, 20000                       # 20 s at the project's step
+pytest_plugins = ("fmu_fixtures",)  # native_fmus
+
 HOST_FLAGS = ("-O1", "-Wall", "-Wextra", "-Werror")
 BY_NAME = {p.name: p for p in PLATFORMS}
 
@@ -52,15 +54,15 @@ def _compiler(name: str) -> tuple[Platform, str]:
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory, designs) -> dict[str, HostFmu]:
-    """The native plant (paper x0, h_max 1 ms) and Theorem 2 controller with every platform buildable here,
-    extracted."""
+def fmus(request, tmp_path_factory) -> dict[str, HostFmu]:
+    """The native plant (paper x0, h_max 1 ms) and Theorem 2 controller with every platform buildable here (the
+    session's, tests/fmu_fixtures.py), copied here and extracted beside their copy."""
     if sys.platform != "linux":
         pytest.skip("the platform tests run Linux, Windows (Wine) and ARM (qemu) binaries from Linux")
     dest = tmp_path_factory.mktemp("platforms")
-    built = {"plant": build_native_fmu(plant_interface(designs["theorem2"].params, PAPER.x0, 1e-3), dest),
-             "controller": build_native_fmu(controller_interface(designs["theorem2"]), dest)}
-    return {key: extract(path, dest / key) for key, path in built.items()}
+    native_fmus = request.getfixturevalue("native_fmus")
+    return {key: extract(Path(shutil.copy2(native_fmus[name], dest)), dest / key)
+            for key, name in (("plant", "plant"), ("controller", "theorem2"))}
 
 
 @pytest.fixture(scope="module")

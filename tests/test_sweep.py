@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ipoc_cosim.fmu.build import build_all
 from ipoc_cosim.sweep import (COLUMN_NAMES, NUMERIC_COLUMNS, SweepSettings, SweepSpec, local_cluster,
                               read_results, run_sweep)
 from ipoc_cosim.cli.cmd_sweep import add_parser
@@ -20,16 +19,16 @@ from ipoc_cosim.sweep.evaluate import Job, cache_size, cached_master, fmu_key, r
 from ipoc_cosim.sweep.store import JOURNAL_FILE, SETTINGS_FILE
 
 pytestmark = pytest.mark.slow  # builds the sweep FMUs, starts Dask clusters
+pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
 GRID_4X4 = {"phi0": "-1:1:4", "dphi0": "-6:6:4", "x_d0": 0, "dx_d0": 0, "m0": 1.5, "m1": 0.3, "l": 0.3}
 STOP = 2.0
 
 
 @pytest.fixture(scope="session")
-def sweep_fmus(tmp_path_factory, designs) -> dict[str, bytes]:
-    """Plant + the three paper controllers, built once: key -> FMU bytes."""
-    paths = build_all(tmp_path_factory.mktemp("sweep_fmus"), designs)
-    return {k: p.read_bytes() for k, p in paths.items()}
+def sweep_fmus(built_fmus) -> dict[str, bytes]:
+    """Plant + the three paper controllers (the session's, tests/fmu_fixtures.py): key -> FMU bytes."""
+    return {k: Path(p).read_bytes() for k, p in built_fmus.items()}
 
 
 @pytest.fixture(scope="module")

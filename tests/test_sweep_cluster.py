@@ -27,6 +27,7 @@ from ipoc_cosim.sweep import NUMERIC_COLUMNS, SweepSettings, SweepSpec, read_res
 from ipoc_cosim.sweep.store import JOURNAL_FILE
 
 pytestmark = pytest.mark.slow
+pytest_plugins = ("fmu_fixtures",)  # built_fmus
 
 ROOT = Path(__file__).resolve().parent.parent
 DASK = str(Path(sys.executable).with_name("dask"))
@@ -99,8 +100,9 @@ def admin(cluster):
 
 
 @pytest.fixture(scope="module")
-def fmus_exact(tmp_path_factory, designs):
-    return {k: p.read_bytes() for k, p in build_all(tmp_path_factory.mktemp("fx"), {"theorem2": designs["theorem2"]}).items()}
+def fmus_exact(built_fmus):
+    """The plant and Theorem 2 FMUs of the session (tests/fmu_fixtures.py): key -> FMU bytes."""
+    return {k: Path(built_fmus[k]).read_bytes() for k in ("plant", "theorem2")}
 
 
 @pytest.fixture(scope="module")
