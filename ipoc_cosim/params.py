@@ -1,12 +1,13 @@
 """Physical parameters, the modelling box and a problem set-up (:class:`Preset`); the paper's own preset is
-:data:`ipoc_cosim.paper.PAPER`.
+:data:`ipoc_cosim.paper.PAPER`, and only there: none of these has the paper's numbers as defaults (g defaults to
+standard gravity, a physical constant).
 
 State order everywhere: x = [x_d (m), dx_d (m/s), phi (rad), dphi (rad/s)].
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,9 +28,9 @@ G_EARTH = 9.81
 class Params:
     """Plant parameters of eq. (4): cart mass m0 (kg), pendulum mass m1 (kg), length l (m), gravity g (m/s^2)."""
 
-    m0: float = 1.5
-    m1: float = 0.3
-    l: float = 0.3
+    m0: float
+    m1: float
+    l: float
     g: float = G_EARTH
 
     def __post_init__(self) -> None:
@@ -44,8 +45,8 @@ class Params:
 class Box:
     """Modelling box |phi| <= phi_max (rad), |dphi| <= dphi_max (rad/s), where the T–S model is exact."""
 
-    phi_max: float = math.pi / 3
-    dphi_max: float = 6.0
+    phi_max: float
+    dphi_max: float
 
     def __post_init__(self) -> None:
         phi_max = positive(self.phi_max, "phi_max", "rad")
@@ -82,9 +83,9 @@ def initial_state(x0: "np.ndarray | list[float] | tuple[float, ...]", box: Box) 
 class Preset:
     """A complete problem set-up: plant, box and initial state."""
 
-    params: Params = field(default_factory=Params)
-    box: Box = field(default_factory=Box)
-    x0: tuple[float, float, float, float] = (0.0, 0.0, math.pi / 6, 0.0)
+    params: Params
+    box: Box
+    x0: tuple[float, float, float, float]
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x0", tuple(float(v) for v in initial_state(self.x0, self.box)))

@@ -84,8 +84,8 @@ class TSModel:
     bounds: (4, 2) premise [min, max]; A: (16, 4, 4); B: (16, 4, 1); C: (16, ny, 4) (the same C in every rule).
     """
 
-    params: Params = field(default_factory=Params)
-    box: Box = field(default_factory=Box)
+    params: Params
+    box: Box
     variant: str = "exact"
     C: np.ndarray = field(default_factory=lambda: C_DEFAULT.copy())
     bounds: np.ndarray = field(init=False, repr=False)

@@ -60,7 +60,7 @@ def test_nominal_vertex_model_is_the_model(model):
     A, B = vertex_models(model, None)
     assert A.shape == (1, 16, 4, 4) and np.array_equal(A[0], model.A) and np.array_equal(B[0], model.B)
     with pytest.raises(ValueError, match="exact"):
-        vertex_models(TSModel(variant="paper"), 0.1)
+        vertex_models(TSModel(params=PAPER.params, box=PAPER.box, variant="paper"), 0.1)
 
 
 def test_fuzzy_gradient_matches_finite_differences(model):

@@ -60,7 +60,7 @@ def test_the_layers_share_one_message():
     from ipoc_cosim.params import Params
 
     with pytest.raises(InputError, match=r"^m0 must be a finite number > 0 kg, got 0$"):
-        Params(m0=0)
+        Params(m0=0, m1=0.3, l=0.3)
     with pytest.raises(SystemSpecError, match=r"^step must be a finite number > 0 s, got -0.1$"):
         _check_step(-0.1)
     with pytest.raises(InputError, match=r"^step must be a finite number > 0 s, got 0$"):

@@ -17,7 +17,6 @@ from ipoc_cosim.fmu.interface import (Interface, Unit, Variable, controller_inte
                                       plant_interface)
 from ipoc_cosim.fmu.model_description import ModelDescriptionError, model_description_xml
 from ipoc_cosim.paper import PAPER
-from ipoc_cosim.params import Box, Params
 
 GUID = "{12345678-1234-8234-9234-123456789abc}"
 
@@ -25,7 +24,7 @@ GUID = "{12345678-1234-8234-9234-123456789abc}"
 def _design(alpha: float | None = 0.9, region: bool = True) -> Design:
     rng = np.random.default_rng(1)
     a = rng.normal(size=(4, 4))
-    return Design(theorem="theorem2", variant="exact", params=Params(), box=Box(), K=rng.normal(size=(16, 4)),
+    return Design(theorem="theorem2", variant="exact", params=PAPER.params, box=PAPER.box, K=rng.normal(size=(16, 4)),
                   Z=a @ a.T + 4 * np.eye(4), bounds=np.array([[0.5, 0.6], [0.4, 1.0], [0.8, 1.0], [-3.0, 3.0]]),
                   C=np.eye(4)[:2], x0=PAPER.x0, alpha=alpha, lam=7.0 if alpha else None, mu=None, region=region,
                   certificate=Certificate({"lmi": 1e-3}, 0.0))

@@ -144,9 +144,17 @@ def test_the_paper_case_lives_in_paper():
 
     assert not hasattr(params, "PAPER")
     assert {"PAPER", "ALPHA", "LAM", "REPORTED", "paper_designs"} <= set(paper.__all__)
-    # section IV's plant with the corrected g; the defaults of params.Preset are the same numbers
+    # section IV's plant with the corrected g, stated in paper.py alone: params.py's classes have no paper defaults
+    import dataclasses
+
     assert paper.PAPER.params.as_dict() == {"m0": 1.5, "m1": 0.3, "l": 0.3, "g": 9.81}
-    assert paper.PAPER == params.Preset()
+    from ipoc_cosim.ts_model import TSModel
+
+    defaults = {f"{cls.__name__}.{f.name}" for cls in (params.Params, params.Box, params.Preset, TSModel)
+                for f in dataclasses.fields(cls) if f.init and f.default is not dataclasses.MISSING
+                or f.default_factory is not dataclasses.MISSING}
+    # g is standard gravity (physics, not the paper's printed 0.3); variant and C are the model's options
+    assert defaults == {"Params.g", "TSModel.variant", "TSModel.C"}, defaults
 
 
 def _mentions(text: str) -> list[str]:

@@ -30,7 +30,7 @@ def test_theorem1_feasible_with_positive_certificate(designs, model):
 
 
 def test_theorem2_paper_case_both_variants(designs, paper_variant_designs, model):
-    for d, m in ((designs["theorem2"], model), (paper_variant_designs["theorem2"], TSModel(variant="paper"))):
+    for d, m in ((designs["theorem2"], model), (paper_variant_designs["theorem2"], TSModel(params=PAPER.params, box=PAPER.box, variant="paper"))):
         assert d.certificate.ok and d.certificate.min_margin > 0
         assert d.alpha == 0.9 and d.lam == 7.0
         assert closed_loop_lyapunov_margin(d, m, 0.9) < 0
@@ -42,7 +42,7 @@ def test_theorem2_paper_case_both_variants(designs, paper_variant_designs, model
 
 def test_g_03_alpha_09_is_infeasible():
     with pytest.raises(lmi.DesignError, match="theorem2.*alpha=0.9.*infeasible"):
-        lmi.theorem2(TSModel(params=Params(g=0.3)), alpha=0.9, lam=7.0, x0=PAPER.x0)
+        lmi.theorem2(TSModel(params=Params(PAPER.params.m0, PAPER.params.m1, PAPER.params.l, g=0.3), box=PAPER.box), alpha=0.9, lam=7.0, x0=PAPER.x0)
 
 
 @pytest.mark.slow

@@ -16,19 +16,19 @@ def test_paper_preset_uses_earth_gravity():
                                           ("g", math.nan), ("m0", math.inf)])
 def test_bad_params_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
-        Params(**{field: value})
+        Params(**{**PAPER.params.as_dict(), field: value})
 
 
 @pytest.mark.parametrize("kw", [{"phi_max": math.pi / 2}, {"phi_max": 2.0}, {"phi_max": 0.0}, {"dphi_max": 0.0},
                                 {"dphi_max": math.nan}])
 def test_bad_box(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
-        Box(**kw)
+        Box(**{**PAPER.box.as_dict(), **kw})
 
 
 def test_x0_outside_box_or_wrong_shape():
     with pytest.raises(ValueError, match="modelling box"):
-        Preset(x0=(0, 0, 1.2, 0))
+        Preset(PAPER.params, PAPER.box, x0=(0, 0, 1.2, 0))
     with pytest.raises(ValueError, match="4 entries"):
         initial_state([0, 0, 0], PAPER.box)
     with pytest.raises(ValueError, match="x0.dphi"):

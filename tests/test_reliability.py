@@ -627,7 +627,7 @@ def test_messages_have_no_numpy_reprs():
 
     assert show(np.float64("nan")) == "nan" and show(np.int64(3)) == "3" and show("a") == "'a'"
     with pytest.raises(ValueError) as e:
-        Params(m0=np.float64("nan"))
+        Params(m0=np.float64("nan"), m1=0.3, l=0.3)
     assert str(e.value) == "m0 must be a finite number > 0 kg, got nan"
     with pytest.raises(ValueError) as e:
         lmi.LmiOptions(alpha=np.float64(-1.0))

@@ -440,7 +440,7 @@ def test_certified_region_lqr_paper_variant_and_errors(designs):
     assert largest_level_in_box(Q, Box(phi_max=0.5, dphi_max=3.0)) == (pytest.approx(1.0), "phi")
     assert largest_level_in_box(Q, Box(phi_max=1.0, dphi_max=0.5)) == (pytest.approx(0.25), "dphi")
     with pytest.raises(ValueError, match="not positive definite"):
-        largest_level_in_box(np.diag([1.0, 1.0, -1.0, 1.0]), Box())
+        largest_level_in_box(np.diag([1.0, 1.0, -1.0, 1.0]), Box(phi_max=1.0, dphi_max=1.0))
     with pytest.raises(ValueError, match="not positive definite"):
         ellipse_slice(np.diag([1.0, 1.0, 0.0, 1.0]))
     with pytest.raises(ValueError, match="level must be"):

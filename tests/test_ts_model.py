@@ -41,7 +41,7 @@ def test_exact_model_reproduces_eq4(model):
 
 
 def test_paper_model_has_wrong_entries():
-    err = mismatch(TSModel(variant="paper"))
+    err = mismatch(TSModel(params=PAPER.params, box=PAPER.box, variant="paper"))
     assert 1.0 < err < 100.0           # ≈ 10: eq. (9) as printed is not eq. (4)
 
 
@@ -49,7 +49,7 @@ def test_paper_model_has_wrong_entries():
 @given(st.floats(-PHI_MAX, PHI_MAX), st.floats(-DPHI_MAX, DPHI_MAX), st.floats(-2, 2), st.floats(-3, 3),
        st.floats(-60, 60))
 def test_exact_on_random_states(phi, dphi, xd, dxd, u):
-    m = TSModel()
+    m = TSModel(PAPER.params, PAPER.box)
     x = np.array([xd, dxd, phi, dphi])
     np.testing.assert_allclose(m.rhs(x, u), rhs(m.params, x, u), rtol=0, atol=1e-12)
 
@@ -78,6 +78,6 @@ def test_outside_box_clips_and_reports():
 
 def test_bad_variant_and_C():
     with pytest.raises(ValueError, match="variant"):
-        TSModel(variant="printed")
+        TSModel(params=PAPER.params, box=PAPER.box, variant="printed")
     with pytest.raises(ValueError, match="C must have shape"):
-        TSModel(C=np.ones((2, 3)))
+        TSModel(params=PAPER.params, box=PAPER.box, C=np.ones((2, 3)))
