@@ -125,8 +125,12 @@ def test_binary_names_libm_and_exports_only_fmi(native_fmus, tmp_path):
 @pytest.mark.slow
 def test_same_interface_same_bytes(designs, native_fmus, tmp_path):
     # the second build of each interface: the session's (built earlier, in another folder, through build_all)
+    from ipoc_cosim.fmu.response import FigureCase
+    from ipoc_cosim.paper import PAPER
+
     iface = controller_interface(designs["theorem2"])
-    a = build_native_fmu(iface, tmp_path / "a")
+    figure = FigureCase(designs["theorem2"].params, PAPER.x0, "paper's")  # what build_all gave the session's
+    a = build_native_fmu(iface, tmp_path / "a", figure=figure)
     assert a.read_bytes() == native_fmus["theorem2"].read_bytes()
     other = build_native_fmu(plant_interface(designs["theorem2"].params, (0.0, 0.0, 0.1, 0.0), 1e-3), tmp_path / "c")
     assert read_model_description(str(other)).guid != read_model_description(str(native_fmus["plant"])).guid
