@@ -29,12 +29,12 @@ from .._lazy import lazy_exports
 # Names are imported on first use (PEP 562), so that ``ipoc_cosim.cli.cmd_sweep`` (imported when the CLI
 # builds its parser) does not load the co-simulation master and fmpy.
 _EXPORTS: dict[str, str] = {
-    **dict.fromkeys(("STATUSES", "Job", "classify", "clear_cache", "run_batch"), "evaluate"),
+    **dict.fromkeys(("Job", "classify", "clear_cache", "run_batch"), "evaluate"),
     **dict.fromkeys(("Execution", "SchedulerLost", "SweepInterrupted", "SweepReport", "auto_batch_size",
                      "design_fingerprint", "run_sweep", "sweep_key"), "runner"),
     **dict.fromkeys(("default_workers", "local_cluster", "scheduler_target"), "cluster"),
     **dict.fromkeys(("code_fingerprint",), "fingerprint"),
-    **dict.fromkeys(("AXES", "Axis", "SweepSettings", "SweepSpec", "parse_axis"), "spec"),
+    **dict.fromkeys(("AXES", "Axis", "STATUSES", "SweepSettings", "SweepSpec", "parse_axis"), "spec"),
     **dict.fromkeys(("COLUMN_NAMES", "COLUMNS", "NUMERIC_COLUMNS", "Store", "read_parquet_settings", "read_results"),
                     "store"),
     **dict.fromkeys(("CertifiedRegion", "certified_region"), "region"),

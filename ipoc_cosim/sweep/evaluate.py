@@ -62,7 +62,7 @@ from ..errors import InputError, RunError, one_line
 from ..judge import design_lyapunov, judge
 from ..params import STATE_NAMES, Params
 from .._compat import pythonfmu as pythonfmu_compat
-from .spec import AXES, STATUSES, SweepSettings  # noqa: F401 — STATUSES re-exported here
+from .spec import AXES, SweepSettings
 
 __all__ = ["Job", "MESSAGE_MAX", "PointError", "cache_size", "cached_master", "classify",
            "clear_cache", "describe", "error_row", "evaluate_fmu", "evaluate_reference", "fmu_key", "leased_master",
