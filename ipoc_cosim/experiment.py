@@ -41,7 +41,6 @@ from .plots import plot_runs
 __all__ = ["check_horizon", "check_run_folder", "compare", "format_table", "previous_run", "run_files", "run_paper"]
 
 
-
 def compare(cols: Mapping[str, np.ndarray], ref: reference.Trajectory) -> dict[str, float]:
     """Largest |FMU − reference| per state and for u over the common time grid ('states': the largest of the four)."""
     if len(cols["time"]) != len(ref.t) or np.max(np.abs(cols["time"] - ref.t)) > 1e-9:
